@@ -1,0 +1,377 @@
+"""Sliding-mode position and attitude controller with the yaw-based coordinate transformation
+(paper eqs. 11-22) and a fault mode for an isolated rotor.
+
+Normal mode: the outer loop (eqs. 11-16) gives a desired force; its direction gives the desired
+roll and pitch in the frame turned by the measured yaw (eqs. 17-19, written exactly rather than
+with the small-angle arctangents); the inner loop (eqs. 20-22) inverts the rotational dynamics of
+eq. (7) and adds the sigmoid switching term; four rotors are allocated through the mixer of
+eq. (4) with yaw given up first when a rotor saturates.
+
+Fault mode (``rotor`` isolated by the detector while ``fault`` = 1): the isolated rotor is
+commanded to zero, yaw is released and the three remaining rotors are allocated for thrust, roll
+and pitch. ``fault_law`` chooses the attitude law there:
+
+* 0, the paper's: eq. (22) without its yaw row, on Euler angles whose targets turn with the
+  measured yaw (eq. 19) and whose rates carry that turning as feed-forward;
+* 1 (default), reduced-attitude control of the thrust direction (the paper's ref. [37]; Mueller &
+  D'Andrea, ICRA 2014): the sliding variable is the body-rate error against the rates that turn
+  the body z axis onto the desired thrust direction, so the fast yaw spin enters exactly through
+  the kinematics instead of through Euler-angle feed-forward. See docs/design.md for why.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as _np
+
+from .base import Component, ParameterError, Var, param, vector
+from .plant import HUMMINGBIRD
+from .rigidbody import YAW_SIGN, body_rates, body_z_axis, gyro, hdot_omega, mixer
+
+__all__ = ["ControllerParams", "Controller", "DEFAULT_CONTROLLER"]
+
+_J = HUMMINGBIRD.inertia
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Model values the controller inverts (defaults: the plant's airframe) and its gains."""
+
+    mass: float = param(HUMMINGBIRD.mass, "kg", "total mass m", 0.0, lo_open=True)
+    J_x: float = param(_J[0], "kg.m2", "total inertia about body x", 0.0, lo_open=True)
+    J_y: float = param(_J[1], "kg.m2", "total inertia about body y", 0.0, lo_open=True)
+    J_z: float = param(_J[2], "kg.m2", "total inertia about body z", 0.0, lo_open=True)
+    l_w: float = param(HUMMINGBIRD.l_w, "m", "lateral rotor offset l_w", 0.0, lo_open=True)
+    l_l: float = param(HUMMINGBIRD.l_l, "m", "longitudinal rotor offset l_l", 0.0, lo_open=True)
+    mu: float = param(HUMMINGBIRD.mu, "m", "torque-to-thrust ratio mu", 0.0, lo_open=True)
+    f_max: float = param(HUMMINGBIRD.f_max, "N", "largest thrust of one rotor", 0.0, lo_open=True)
+    k_f: float = param(HUMMINGBIRD.k_f, "N/(rad/s)2", "thrust coefficient", 0.0, lo_open=True)
+    I_rotor: float = param(HUMMINGBIRD.I_rotor, "kg.m2", "propeller spin inertia", 0.0)
+    g: float = param(HUMMINGBIRD.g, "m/s2", "gravitational acceleration", 0.0)
+    drag_xy: float = param(HUMMINGBIRD.drag_x, "N.s/m", "translational drag, horizontal", 0.0)
+    drag_z: float = param(HUMMINGBIRD.drag_z, "N.s/m", "translational drag, vertical", 0.0)
+    drag_pq: float = param(HUMMINGBIRD.drag_p, "N.m.s/rad", "rotational damping, roll/pitch", 0.0)
+    drag_r: float = param(HUMMINGBIRD.drag_r, "N.m.s/rad", "rotational damping, yaw", 0.0)
+    # outer loop, eqs. (11)-(16)
+    lambda_xy: float = param(1.5, "1/s", "sliding-surface slope lambda_x = lambda_y", 0.0, lo_open=True)
+    lambda_z: float = param(2.0, "1/s", "sliding-surface slope lambda_z", 0.0, lo_open=True)
+    rho_xy: float = param(4.0, "m/s2", "switching gain rho_x = rho_y", 0.0)
+    rho_z: float = param(6.0, "m/s2", "switching gain rho_z", 0.0)
+    eps_xy: float = param(1.0, "m/s", "sigmoid width epsilon_x = epsilon_y", 0.0, lo_open=True)
+    eps_z: float = param(1.0, "m/s", "sigmoid width epsilon_z", 0.0, lo_open=True)
+    ki_xy: float = param(0.5, "1/s2", "integral slope of the x, y sliding surfaces", 0.0)
+    ki_z: float = param(1.0, "1/s2", "integral slope of the z sliding surface", 0.0)
+    int_max_pos: float = param(2.0, "m/s2", "bound on the integral term of the outer loop", 0.0)
+    tilt_max: float = param(0.6, "rad", "largest commanded tilt", 0.0, 1.4, lo_open=True)
+    # inner loop, eqs. (20)-(22)
+    lambda_att: float = param(10.0, "1/s", "sliding-surface slope for roll and pitch", 0.0,
+                              lo_open=True)
+    lambda_yaw: float = param(3.0, "1/s", "sliding-surface slope for yaw", 0.0, lo_open=True)
+    ki_att: float = param(25.0, "1/s2", "integral slope of the roll, pitch sliding surfaces", 0.0)
+    ki_yaw: float = param(2.0, "1/s2", "integral slope of the yaw sliding surface", 0.0)
+    int_max_att: float = param(40.0, "rad/s2", "bound on the integral term of the inner loop", 0.0)
+    rho_att: float = param(80.0, "rad/s2", "switching gain for roll and pitch", 0.0)
+    rho_yaw: float = param(10.0, "rad/s2", "switching gain for yaw", 0.0)
+    eps_att: float = param(1.0, "rad/s", "sigmoid width for roll and pitch", 0.0, lo_open=True)
+    eps_yaw: float = param(1.0, "rad/s", "sigmoid width for yaw", 0.0, lo_open=True)
+    # fault mode
+    fault_law: int = param(1, "", "attitude law in fault mode: 0 paper (Euler), 1 reduced attitude",
+                           0, 1, type="Integer")
+    lambda_red: float = param(10.0, "1/s", "reduced attitude: tilt-error decay rate", 0.0,
+                              lo_open=True)
+    rho_red: float = param(80.0, "rad/s2", "reduced attitude: switching gain", 0.0)
+    eps_red: float = param(1.0, "rad/s", "reduced attitude: sigmoid width", 0.0, lo_open=True)
+    tilt_max_fault: float = param(0.5, "rad", "largest commanded tilt in fault mode", 0.0, 1.4,
+                                  lo_open=True)
+
+
+DEFAULT_CONTROLLER = ControllerParams()
+
+_IN = (vector("eta", 3, "rad", "measured Euler angle {i} (phi, theta, psi)")
+       + vector("pos", 3, "m", "measured position, NED component {i}")
+       + vector("eta_dot", 3, "rad/s", "measured Euler rate {i}")
+       + vector("vel", 3, "m/s", "measured velocity, NED component {i}")
+       + vector("pos_ref", 3, "m", "reference position, NED component {i}")
+       + vector("vel_ref", 3, "m/s", "reference velocity, NED component {i}")
+       + vector("acc_ref", 3, "m/s2", "reference acceleration, NED component {i}")
+       + (Var("yaw_ref", "rad", "reference yaw angle"),
+          Var("fault", "", "fault decision of the detector (1 = fault)", "Integer", 0),
+          Var("rotor", "", "rotor isolated by the detector (0 none, 1..4)", "Integer", 0)))
+_OUT = (vector("thrust_cmd", 4, "N", "thrust command of rotor {i}")
+        + (Var("mode", "", "0 normal; 1..4 fault mode with that rotor given up", "Integer", 0),)
+        + vector("eta_des", 3, "rad", "desired Euler angle {i} (psi: the measured one in fault mode)"))
+
+
+def _sig(s: float, eps: float) -> float:
+    """The sigmoid of eq. (16): s / (|s| + eps)."""
+    return s / (abs(s) + eps)
+
+
+def _clip(v: float, lim: float) -> float:
+    return -lim if v < -lim else (lim if v > lim else v)
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class Controller(Component):
+    """See the module docstring. Inputs at t give ``thrust_cmd`` held over [t, t + dt]."""
+
+    NAME = "controller"
+    INPUTS = _IN
+    OUTPUTS = _OUT
+
+    @classmethod
+    def default_params(cls) -> ControllerParams:
+        return DEFAULT_CONTROLLER
+
+    def validate(self, p: ControllerParams) -> None:
+        if p.f_max * 4.0 <= p.mass * p.g:
+            raise ParameterError("f_max", p.f_max, "more than m g / 4", self.NAME)
+
+    def __init__(self, params: ControllerParams | None = None):
+        super().__init__(params)
+        p = self.params
+        m4 = _np.array(mixer(p.l_w, p.l_l, p.mu))
+        self._minv = tuple(tuple(float(v) for v in row) for row in _np.linalg.inv(m4))
+        # three-rotor maps (thrust, tau_phi, tau_theta) -> remaining rotors, one per lost rotor
+        self._minv3 = []
+        for lost in range(4):
+            keep = [i for i in range(4) if i != lost]
+            m3 = m4[:3][:, keep]
+            self._minv3.append((tuple(keep),
+                                tuple(tuple(float(v) for v in r) for r in _np.linalg.inv(m3))))
+        self.mode = 0
+        self.reset()
+
+    def reset(self) -> None:
+        self.mode = 0
+        self.integ = [0.0] * 6  # integrals of the x, y, z, phi, theta, psi errors, m.s / rad.s
+        self._err = [0.0] * 6
+        p = self.params
+        self.y = [p.mass * p.g / 4.0] * 4 + [0, 0.0, 0.0, 0.0]
+
+    # --- outer loop -------------------------------------------------------------------------
+    def _desired_force(self, tilt_max: float):
+        """Desired force (NED), N, from the position SMC (eqs. 11-16) plus known drag."""
+        p = self.params
+        u = self.u
+        out = []
+        integ = self.integ
+        err = self._err
+        for i in range(3):
+            e = u[3 + i] - u[12 + i]
+            ed = u[9 + i] - u[15 + i]
+            lam, ki, rho, eps = ((p.lambda_z, p.ki_z, p.rho_z, p.eps_z) if i == 2
+                                 else (p.lambda_xy, p.ki_xy, p.rho_xy, p.eps_xy))
+            ie = _clip(ki * integ[i], p.int_max_pos)
+            s = ed + lam * e + ie  # eqs. (11)-(13) with an integral term
+            a = u[18 + i] - lam * ed - ki * e - rho * _sig(s, eps)  # eqs. (14)-(16)
+            err[i] = e
+            out.append(a)
+        fx = p.mass * out[0] + p.drag_xy * u[9]
+        fy = p.mass * out[1] + p.drag_xy * u[10]
+        fz = p.mass * (out[2] - p.g) + p.drag_z * u[11]
+        # limit the tilt of the desired force, keeping its vertical part
+        if fz > -1e-6:
+            fz = -1e-6
+        horiz = math.hypot(fx, fy)
+        lim = -fz * math.tan(tilt_max)
+        if horiz > lim:
+            k = lim / horiz
+            fx, fy = fx * k, fy * k
+        return fx, fy, fz
+
+    # --- allocation -------------------------------------------------------------------------
+    def _allocate4(self, thrust: float, tx: float, ty: float, tz: float):
+        """Rotor thrusts from (T, tau) through the inverse mixer; yaw yields first to saturation."""
+        mi = self._minv
+        fmax = self.params.f_max
+        base = [mi[i][0] * thrust + mi[i][1] * tx + mi[i][2] * ty for i in range(4)]
+        yaw = [mi[i][3] * tz for i in range(4)]
+        k = 1.0
+        for b, w in zip(base, yaw):
+            if b + w > fmax and w > 0.0:
+                k = min(k, max(0.0, (fmax - b) / w))
+            elif b + w < 0.0 and w < 0.0:
+                k = min(k, max(0.0, -b / w))
+        return [min(max(b + k * w, 0.0), fmax) for b, w in zip(base, yaw)]
+
+    def _allocate3(self, lost: int, thrust: float, tx: float, ty: float):
+        """Three remaining rotors for (T, tau_phi, tau_theta), attitude before thrust.
+
+        The rotor opposite the lost one carries no collective thrust (its row has no T term): it
+        alone sets the torque about the lost rotor's diagonal, and can only push. A request it
+        cannot meet loses just that torque component (the other diagonal is kept whole). Then,
+        when the two side rotors leave [0, f_max], the collective thrust moves first, to the
+        nearest value that keeps the torques; if no thrust can, the torques shrink.
+        """
+        keep, mi = self._minv3[lost]
+        fmax = self.params.f_max
+        # the opposite rotor: b = c1 tx + c2 ty must lie in [0, fmax]
+        for row in mi:
+            if abs(row[0]) < 1e-12:
+                c1, c2 = row[1], row[2]
+                b = c1 * tx + c2 * ty
+                target = min(max(b, 0.0), fmax)
+                if target != b:
+                    k = (target - b) / (c1 * c1 + c2 * c2)
+                    tx, ty = tx + k * c1, ty + k * c2
+        k = 1.0
+        t_ok = thrust
+        for _ in range(12):
+            lo, hi = -math.inf, math.inf
+            for row in mi:
+                ai = row[0]
+                if abs(ai) < 1e-12:
+                    continue
+                bi = k * (row[1] * tx + row[2] * ty)
+                lo = max(lo, -bi / ai)
+                hi = min(hi, (fmax - bi) / ai)
+            if lo <= hi:
+                t_ok = min(max(thrust, lo), hi)
+                break
+            k *= 0.7
+        f = [0.0, 0.0, 0.0, 0.0]
+        for row, i in zip(mi, keep):
+            f[i] = min(max(row[0] * t_ok + k * (row[1] * tx + row[2] * ty), 0.0), fmax)
+        return f
+
+    # --- step ------------------------------------------------------------------------------
+    def step(self, t: float, dt: float) -> None:
+        """Command from the inputs at t, then integrate the tracking errors over the step."""
+        mode_before = self.mode
+        self.update_outputs()
+        p = self.params
+        if self.mode != mode_before:
+            self.integ[3:6] = [0.0, 0.0, 0.0]  # the attitude integrators belong to one mode
+        lims = (p.int_max_pos / max(p.ki_xy, 1e-12), p.int_max_pos / max(p.ki_xy, 1e-12),
+                p.int_max_pos / max(p.ki_z, 1e-12), p.int_max_att / max(p.ki_att, 1e-12),
+                p.int_max_att / max(p.ki_att, 1e-12), p.int_max_att / max(p.ki_yaw, 1e-12))
+        self.integ = [_clip(v + e * dt, lim) for v, e, lim in zip(self.integ, self._err, lims)]
+
+    def update_outputs(self) -> None:
+        p = self.params
+        u = self.u
+        phi, theta, psi = u[0], u[1], u[2]
+        phid, thetad, psid = u[6], u[7], u[8]
+        fault = int(round(u[22]))
+        rotor = int(round(u[23]))
+        mode = rotor if (fault == 1 and 1 <= rotor <= 4) else 0
+        self.mode = mode
+        tilt_max = p.tilt_max if mode == 0 else p.tilt_max_fault
+        fx, fy, fz = self._desired_force(tilt_max)
+        fn = math.sqrt(fx * fx + fy * fy + fz * fz)
+        # desired body z axis (down) in NED, and its components in the yaw-turned frame (eq. 19)
+        bx, by, bz = -fx / fn, -fy / fn, -fz / fn
+        cs, ss = math.cos(psi), math.sin(psi)
+        bxh = cs * bx + ss * by
+        byh = -ss * bx + cs * by
+        phi_d = math.asin(max(-1.0, min(1.0, -byh)))  # exact form of eqs. (17)-(19)
+        theta_d = math.atan2(bxh, bz)
+        zx, zy, zz = body_z_axis(phi, theta, psi)
+        # thrust: the desired force projected on the body axis (eq. 15 uses its vertical part)
+        thrust = max(0.0, -(fx * zx + fy * zy + fz * zz))
+        pr, qr, rr = body_rates(phi, theta, phid, thetad, psid)
+        jx, jy, jz = p.J_x, p.J_y, p.J_z
+        h_rot = self._rotor_momentum()
+        gx, gy, gz = gyro(pr, qr, rr, jx, jy, jz, h_rot)
+        if mode == 0:
+            # eqs. (20)-(22): Euler-angle SMC with the inverse of eq. (7)
+            e1, e2 = phi - phi_d, theta - theta_d
+            e3 = _wrap(psi - u[21])
+            # the targets turn with the measured yaw (eq. 19): their rates as feed-forward
+            d1, d2 = psid * theta_d, -psid * phi_d
+            ed1, ed2, ed3 = phid - d1, thetad - d2, psid
+            integ, lim = self.integ, p.int_max_att
+            s1 = ed1 + p.lambda_att * e1 + _clip(p.ki_att * integ[3], lim)
+            s2 = ed2 + p.lambda_att * e2 + _clip(p.ki_att * integ[4], lim)
+            s3 = ed3 + p.lambda_yaw * e3 + _clip(p.ki_yaw * integ[5], lim)
+            a1 = (-psid * psid * phi_d - p.lambda_att * ed1 - p.ki_att * e1
+                  - p.rho_att * _sig(s1, p.eps_att))
+            a2 = (-psid * psid * theta_d - p.lambda_att * ed2 - p.ki_att * e2
+                  - p.rho_att * _sig(s2, p.eps_att))
+            a3 = -p.lambda_yaw * ed3 - p.ki_yaw * e3 - p.rho_yaw * _sig(s3, p.eps_yaw)
+            self._err[3:6] = [e1, e2, e3]
+            h1, h2, h3 = hdot_omega(phi, theta, phid, thetad, psid)
+            wdx, wdy, wdz = body_rates(phi, theta, a1 - h1, a2 - h2, a3 - h3)  # H^-1 (...)
+            tx = jx * wdx + gx + p.drag_pq * pr
+            ty = jy * wdy + gy + p.drag_pq * qr
+            tz = jz * wdz + gz + p.drag_r * rr
+            f = self._allocate4(thrust, tx, ty, tz)
+        else:
+            self._err[3:6] = [0.0, 0.0, 0.0]
+            if p.fault_law == 0:
+                tx, ty = self._fault_euler(phi, theta, phid, thetad, psid, phi_d, theta_d,
+                                           pr, qr, gx, gy)
+            else:
+                tx, ty = self._fault_reduced(phi, theta, psi, bx, by, bz, pr, qr, rr, gx, gy)
+            f = self._allocate3(mode - 1, thrust, tx, ty)
+        self.y[0:4] = f
+        self.y[4] = mode
+        self.y[5:8] = [phi_d, theta_d, u[21] if mode == 0 else psi]
+
+    def _rotor_momentum(self) -> float:
+        """Rotors' net spin momentum about body z from the last commands, kg m^2/s."""
+        p = self.params
+        h = 0.0
+        for i in range(4):
+            h -= YAW_SIGN[i] * p.I_rotor * math.sqrt(max(self.y[i], 0.0) / p.k_f)
+        return h
+
+    def _fault_euler(self, phi, theta, phid, thetad, psid, phi_d, theta_d, pr, qr, gx, gy):
+        """The paper's fault mode: eq. (22) on roll and pitch only, targets turning with yaw."""
+        p = self.params
+        e1, e2 = phi - phi_d, theta - theta_d
+        d1, d2 = psid * theta_d, -psid * phi_d
+        ed1, ed2 = phid - d1, thetad - d2
+        s1 = ed1 + p.lambda_att * e1
+        s2 = ed2 + p.lambda_att * e2
+        a1 = -psid * psid * phi_d - p.lambda_att * ed1 - p.rho_att * _sig(s1, p.eps_att)
+        a2 = -psid * psid * theta_d - p.lambda_att * ed2 - p.rho_att * _sig(s2, p.eps_att)
+        h1, h2, h3 = hdot_omega(phi, theta, phid, thetad, psid)
+        # yaw released: its Euler acceleration is whatever it is; take the present one (h3)
+        wdx, wdy, _ = body_rates(phi, theta, a1 - h1, a2 - h2, 0.0)
+        return (p.J_x * wdx + gx + p.drag_pq * pr, p.J_y * wdy + gy + p.drag_pq * qr)
+
+    def _fault_reduced(self, phi, theta, psi, bx, by, bz, pr, qr, rr, gx, gy):
+        """Reduced-attitude SMC of the thrust direction (ref. [37])."""
+        p = self.params
+        # desired axis in body coordinates: n = B_R_E b_d (R^T of eq. 1)
+        sp, cp = math.sin(phi), math.cos(phi)
+        st, ct = math.sin(theta), math.cos(theta)
+        ss, cs = math.sin(psi), math.cos(psi)
+        # rows of R^T: body x, y axes in NED
+        ex = (cs * ct, ss * ct, -st)
+        ey = (cs * st * sp - ss * cp, ss * st * sp + cs * cp, ct * sp)
+        ez = (cs * st * cp + ss * sp, ss * st * cp - cs * sp, ct * cp)
+        nx = ex[0] * bx + ex[1] * by + ex[2] * bz
+        ny = ey[0] * bx + ey[1] * by + ey[2] * bz
+        nz = max(ez[0] * bx + ez[1] * by + ez[2] * bz, 0.2)
+        lam = p.lambda_red
+        # kinematics of a fixed world vector seen from the body: n_dot = n x omega.
+        # Rates that make (n_x, n_y) decay at lam, the spin r included:
+        p_d = (nx * rr - lam * ny) / nz
+        q_d = (ny * rr + lam * nx) / nz
+        # feed-forward of their change from the kinematics at the present rates
+        nxd = ny * rr - nz * qr
+        nyd = nz * pr - nx * rr
+        pd_dot = (nxd * rr - lam * nyd) / nz
+        qd_dot = (nyd * rr + lam * nxd) / nz
+        s1 = pr - p_d
+        s2 = qr - q_d
+        wdx = pd_dot - lam * s1 - p.rho_red * _sig(s1, p.eps_red)
+        wdy = qd_dot - lam * s2 - p.rho_red * _sig(s2, p.eps_red)
+        return (p.J_x * wdx + gx + p.drag_pq * pr, p.J_y * wdy + gy + p.drag_pq * qr)
+
+    def get_state(self) -> dict:
+        return {"mode": self.mode, "integ": list(self.integ), "u": list(self.u),
+                "y": list(self.y)}
+
+    def set_state(self, state: dict) -> None:
+        self.mode = int(state["mode"])
+        self.integ = [float(v) for v in state["integ"]]
+        self.u = [float(v) for v in state["u"]]
+        self.y = [float(v) if i != 4 else int(v) for i, v in enumerate(state["y"])]

@@ -1,0 +1,225 @@
+"""The quadrotor plant: rigid body (eqs. 1-7), rotor thrust limits, loss of effectiveness, motor lag.
+
+State, eq. (31): x = (phi, theta, psi, x, y, z, phi_dot, theta_dot, psi_dot, x_dot, y_dot, z_dot)
+plus the four motor thrusts. Integrated with fixed-step RK4, ``n_substeps`` steps per
+communication step; inputs are held over the step.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .base import Component, ParameterError, param, vector
+from .rigidbody import YAW_SIGN, body_rates, body_z_axis, gyro, h_times, hdot_omega
+
+__all__ = ["PlantParams", "Plant", "HUMMINGBIRD", "STATE_NAMES"]
+
+STATE_NAMES = ("phi", "theta", "psi", "x", "y", "z",
+               "phi_dot", "theta_dot", "psi_dot", "x_dot", "y_dot", "z_dot")
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """Airframe and simulation parameters; defaults: ``shared/reference/airframe.md``."""
+
+    m_body: float = param(0.68, "kg", "body mass without rotors", 0.0, None, lo_open=True)
+    m_rotor: float = param(0.009, "kg", "mass of one rotor, m_p", 0.0)
+    I_body_x: float = param(0.007, "kg.m2", "body inertia about x without rotors", 0.0, lo_open=True)
+    I_body_y: float = param(0.007, "kg.m2", "body inertia about y without rotors", 0.0, lo_open=True)
+    I_body_z: float = param(0.012, "kg.m2", "body inertia about z without rotors", 0.0, lo_open=True)
+    I_rotor: float = param(7.67e-6, "kg.m2", "propeller inertia about its spin axis, I_p", 0.0)
+    l_w: float = param(0.1202, "m", "lateral rotor offset from the centre, l_w", 0.0, lo_open=True)
+    l_l: float = param(0.1202, "m", "longitudinal rotor offset from the centre, l_l", 0.0,
+                       lo_open=True)
+    k_f: float = param(8.54858e-6, "N/(rad/s)2", "thrust coefficient, f = k_f Omega^2", 0.0,
+                       lo_open=True)
+    mu: float = param(0.016, "m", "torque-to-thrust ratio of a rotor, mu", 0.0)
+    f_max: float = param(6.0, "N", "largest thrust of one rotor", 0.0, lo_open=True)
+    tau_up: float = param(0.0125, "s", "motor time constant, thrust rising (0: no lag)", 0.0)
+    tau_down: float = param(0.025, "s", "motor time constant, thrust falling (0: no lag)", 0.0)
+    drag_x: float = param(0.146, "N.s/m", "translational drag, delta_x", 0.0)
+    drag_y: float = param(0.146, "N.s/m", "translational drag, delta_y", 0.0)
+    drag_z: float = param(0.146, "N.s/m", "translational drag, delta_z", 0.0)
+    drag_p: float = param(2.75e-3, "N.m.s/rad", "rotational damping about body x", 0.0)
+    drag_q: float = param(2.75e-3, "N.m.s/rad", "rotational damping about body y", 0.0)
+    drag_r: float = param(2.75e-3, "N.m.s/rad", "rotational damping about body z (yaw)", 0.0)
+    g: float = param(9.81, "m/s2", "gravitational acceleration", 0.0)
+    eta0: tuple = param((0.0, 0.0, 0.0), "rad", "initial Euler angles (phi, theta, psi)",
+                        -math.pi, math.pi)
+    pos0: tuple = param((0.0, 0.0, -2.0), "m", "initial position, NED", -1e4, 1e4)
+    eta_dot0: tuple = param((0.0, 0.0, 0.0), "rad/s", "initial Euler rates", -100.0, 100.0)
+    vel0: tuple = param((0.0, 0.0, 0.0), "m/s", "initial velocity, NED", -100.0, 100.0)
+    n_substeps: int = param(1, "", "RK4 steps per communication step", 1, 1000, type="Integer")
+
+    @property
+    def mass(self) -> float:
+        """Total mass m, kg."""
+        return self.m_body + 4.0 * self.m_rotor
+
+    @property
+    def inertia(self) -> tuple[float, float, float]:
+        """Total diagonal inertia J, kg m^2: body + rotor point masses + rotor spin inertia."""
+        mp, lw, ll = self.m_rotor, self.l_w, self.l_l
+        return (self.I_body_x + 4.0 * mp * lw * lw,
+                self.I_body_y + 4.0 * mp * ll * ll,
+                self.I_body_z + 4.0 * mp * (lw * lw + ll * ll) + 4.0 * self.I_rotor)
+
+    @property
+    def hover_thrust(self) -> float:
+        """Thrust of one rotor in hover, N."""
+        return self.mass * self.g / 4.0
+
+    @property
+    def omega_max(self) -> float:
+        """Rotor speed at f_max, rad/s."""
+        return math.sqrt(self.f_max / self.k_f)
+
+
+HUMMINGBIRD = PlantParams()
+
+_IN = (vector("thrust_cmd", 4, "N", "commanded thrust of rotor {i}", start=0.0)
+       + vector("alpha", 4, "1", "loss of effectiveness of rotor {i} (0 healthy, 1 lost)")
+       + vector("wind_force", 3, "N", "wind force, NED component {i}")
+       + vector("wind_moment", 3, "N.m", "wind moment, body component {i}"))
+_OUT = (vector("eta", 3, "rad", "Euler angle {i} (phi, theta, psi)")
+        + vector("pos", 3, "m", "position, NED component {i}")
+        + vector("eta_dot", 3, "rad/s", "Euler rate {i}")
+        + vector("vel", 3, "m/s", "velocity, NED component {i}")
+        + vector("thrust", 4, "N", "actual thrust of rotor {i}")
+        + vector("rotor_speed", 4, "rad/s", "speed of rotor {i}")
+        + vector("omega", 3, "rad/s", "body angular velocity {i} (p, q, r)"))
+
+
+class Plant(Component):
+    """The quadrotor of eqs. (1)-(7) with limited, lagged, possibly damaged rotors.
+
+    Inputs are ``thrust_cmd[1..4]`` (clipped to [0, f_max]), ``alpha[1..4]`` (clipped to [0, 1];
+    the rotor delivers (1 - alpha) of its thrust and of its reaction torque), wind force (NED)
+    and wind moment (body). Outputs: the measured state (C = I, eq. 32), actual rotor thrusts,
+    rotor speeds and body rates.
+    """
+
+    NAME = "plant"
+    INPUTS = _IN
+    OUTPUTS = _OUT
+
+    @classmethod
+    def default_params(cls) -> PlantParams:
+        return HUMMINGBIRD
+
+    def validate(self, p: PlantParams) -> None:
+        if p.f_max <= p.hover_thrust:
+            raise ParameterError("f_max", p.f_max,
+                                 f"greater than the hover thrust m g / 4 = {p.hover_thrust:.4g} N",
+                                 self.NAME)
+
+    def __init__(self, params: PlantParams | None = None):
+        super().__init__(params)
+        p = self.params
+        self._m = p.mass
+        self._J = p.inertia
+        self.x = [0.0] * 12
+        self.f = [0.0] * 4
+        self.reset()
+
+    def reset(self) -> None:
+        p = self.params
+        self.x = [*p.eta0, *p.pos0, *p.eta_dot0, *p.vel0]
+        self.f = [p.hover_thrust] * 4  # the motors start spinning at hover thrust
+        self.update_outputs()
+
+    def _deriv(self, s, fcmd, alpha, wf, wm):
+        """d/dt of the 16 states: 12 of eq. (31) then the 4 motor thrusts."""
+        p = self.params
+        phi, theta, psi = s[0], s[1], s[2]
+        phid, thetad, psid = s[6], s[7], s[8]
+        vx, vy, vz = s[9], s[10], s[11]
+        m = self._m
+        jx, jy, jz = self._J
+        fmax = p.f_max
+        # motor lag; the motor state stays inside [0, f_max] because its target does
+        df = [0.0, 0.0, 0.0, 0.0]
+        fe = [0.0, 0.0, 0.0, 0.0]
+        h_rotor = 0.0
+        for i in range(4):
+            fi = s[12 + i]
+            if fi < 0.0:
+                fi = 0.0
+            elif fi > fmax:
+                fi = fmax
+            c = fcmd[i]
+            if p.tau_up > 0.0 or p.tau_down > 0.0:
+                tau = p.tau_up if c > fi else p.tau_down
+                df[i] = (c - fi) / tau if tau > 0.0 else 0.0
+            eff = 1.0 - alpha[i]
+            fe[i] = eff * fi
+            # spinning mass of the remaining blade, sign from the yaw reaction (eq. 4)
+            h_rotor -= YAW_SIGN[i] * eff * p.I_rotor * math.sqrt(fi / p.k_f)
+        f1, f2, f3, f4 = fe
+        tx = (f2 + f3 - f1 - f4) * p.l_w
+        ty = (f1 + f2 - f3 - f4) * p.l_l
+        tz = (f2 - f1 + f4 - f3) * p.mu
+        pr, qr, rr = body_rates(phi, theta, phid, thetad, psid)
+        px, py, pz = gyro(pr, qr, rr, jx, jy, jz, h_rotor)
+        # eq. (3) with f_eta = D_eta + d_eta; damping acts on body rates (see docs/design.md)
+        wdx = (tx - px - p.drag_p * pr + wm[0]) / jx
+        wdy = (ty - py - p.drag_q * qr + wm[1]) / jy
+        wdz = (tz - pz - p.drag_r * rr + wm[2]) / jz
+        a1, a2, a3 = hdot_omega(phi, theta, phid, thetad, psid)
+        b1, b2, b3 = h_times(phi, theta, wdx, wdy, wdz)
+        zx, zy, zz = body_z_axis(phi, theta, psi)
+        thrust = f1 + f2 + f3 + f4  # u = -thrust, eq. (1)
+        return [phid, thetad, psid, vx, vy, vz,
+                a1 + b1, a2 + b2, a3 + b3,
+                (-thrust * zx - p.drag_x * vx + wf[0]) / m,
+                (-thrust * zy - p.drag_y * vy + wf[1]) / m,
+                (-thrust * zz - p.drag_z * vz + wf[2]) / m + p.g,
+                *df]
+
+    def step(self, t: float, dt: float) -> None:
+        p = self.params
+        u = self.u
+        fmax = p.f_max
+        fcmd = [min(max(c, 0.0), fmax) for c in u[0:4]]
+        alpha = [min(max(a, 0.0), 1.0) for a in u[4:8]]
+        wf = u[8:11]
+        wm = u[11:14]
+        lag = p.tau_up > 0.0 or p.tau_down > 0.0
+        if not lag:
+            self.f = fcmd
+        s = self.x + self.f
+        h = dt / p.n_substeps
+        deriv = self._deriv
+        for _ in range(p.n_substeps):
+            k1 = deriv(s, fcmd, alpha, wf, wm)
+            s2 = [a + 0.5 * h * b for a, b in zip(s, k1)]
+            k2 = deriv(s2, fcmd, alpha, wf, wm)
+            s3 = [a + 0.5 * h * b for a, b in zip(s, k2)]
+            k3 = deriv(s3, fcmd, alpha, wf, wm)
+            s4 = [a + h * b for a, b in zip(s, k3)]
+            k4 = deriv(s4, fcmd, alpha, wf, wm)
+            s = [a + h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+                 for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
+        self.x = s[:12]
+        if lag:
+            # a first-order lag never overshoots its target: clip RK4's round-off at the limits
+            self.f = [min(max(fi, 0.0), fmax) for fi in s[12:]]
+        self.update_outputs()
+
+    def update_outputs(self) -> None:
+        p = self.params
+        x = self.x
+        alpha = [min(max(a, 0.0), 1.0) for a in self.u[4:8]]
+        thrust = [(1.0 - a) * f for a, f in zip(alpha, self.f)]
+        speed = [math.sqrt(max(f, 0.0) / p.k_f) for f in self.f]
+        omega = body_rates(x[0], x[1], x[6], x[7], x[8])
+        self.y = [*x, *thrust, *speed, *omega]
+
+    def get_state(self) -> dict:
+        return {"x": list(self.x), "f": list(self.f), "u": list(self.u)}
+
+    def set_state(self, state: dict) -> None:
+        self.x = [float(v) for v in state["x"]]
+        self.f = [float(v) for v in state["f"]]
+        self.u = [float(v) for v in state["u"]]
+        self.update_outputs()

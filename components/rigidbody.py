@@ -1,0 +1,104 @@
+"""Rigid-body kinematics and dynamics of the X quadrotor (paper eqs. 1-7), in plain floats.
+
+Shared by the plant (which integrates them), the controller (which inverts them, eq. 22) and the
+fault detector (whose observers copy them, eqs. 33 and 40). Frames: NED earth frame, body frame
+x forward, y right, z down; 3-2-1 Euler angles (phi, theta, psi).
+
+Rotor layout, read off eq. (4) (tau_eta): rotor 1 front-right, 2 front-left, 3 rear-left,
+4 rear-right; rotors 2 and 4 give a positive yaw reaction torque (spin sign ``YAW_SIGN``).
+"""
+from __future__ import annotations
+
+import math
+
+__all__ = [
+    "YAW_SIGN",
+    "ROTOR_XY",
+    "body_rates",
+    "hdot_omega",
+    "h_times",
+    "gyro",
+    "body_z_axis",
+    "rotor_torques",
+    "mixer",
+    "tilt_angle",
+]
+
+#: sign of each rotor's yaw reaction torque, eq. (4): tau_psi = (-f1 + f2 - f3 + f4) mu
+YAW_SIGN = (-1.0, 1.0, -1.0, 1.0)
+#: signs of each rotor's (x, y) position: front-right, front-left, rear-left, rear-right
+ROTOR_XY = ((1.0, 1.0), (1.0, -1.0), (-1.0, -1.0), (-1.0, 1.0))
+
+
+def body_rates(phi: float, theta: float, phid: float, thetad: float, psid: float):
+    """Body angular velocity (p, q, r), rad/s, from Euler rates: omega = H^-1 eta_dot (eq. 5)."""
+    sp, cp = math.sin(phi), math.cos(phi)
+    st, ct = math.sin(theta), math.cos(theta)
+    return phid - st * psid, cp * thetad + sp * ct * psid, -sp * thetad + cp * ct * psid
+
+
+def hdot_omega(phi: float, theta: float, phid: float, thetad: float, psid: float):
+    """The term dH/dt * omega of eq. (6), rad/s^2, written in Euler rates.
+
+    With q cos(phi) - r sin(phi) = theta_dot and q sin(phi) + r cos(phi) = psi_dot cos(theta) the
+    product collapses to three short rows.
+    """
+    ct = math.cos(theta)
+    tt = math.tan(theta)
+    return (phid * thetad * tt + thetad * psid / ct,
+            -phid * psid * ct,
+            phid * thetad / ct + thetad * psid * tt)
+
+
+def h_times(phi: float, theta: float, a: float, b: float, c: float):
+    """H(phi, theta) @ (a, b, c), the matrix of eq. (5)."""
+    sp, cp = math.sin(phi), math.cos(phi)
+    ct = math.cos(theta)
+    tt = math.tan(theta)
+    return (a + (sp * b + cp * c) * tt,
+            cp * b - sp * c,
+            (sp * b + cp * c) / ct)
+
+
+def gyro(p: float, q: float, r: float, jx: float, jy: float, jz: float, h_rotor: float):
+    """P of eq. (4) for a diagonal total inertia: omega x J omega + omega x (0, 0, h_rotor).
+
+    ``h_rotor`` is the rotors' net angular momentum about body z, kg m^2/s. The point-mass
+    terms of eq. (4) (r_ci x m_p (omega x (omega x r_ci))) equal omega x J_pm omega and are
+    folded into J; r_ct = 0 for the symmetric layout.
+    """
+    return (q * r * (jz - jy) + q * h_rotor,
+            p * r * (jx - jz) - p * h_rotor,
+            p * q * (jy - jx))
+
+
+def body_z_axis(phi: float, theta: float, psi: float):
+    """Third column of E_R_B (3-2-1): the body z axis (down) in the NED frame."""
+    sp, cp = math.sin(phi), math.cos(phi)
+    st, ct = math.sin(theta), math.cos(theta)
+    ss, cs = math.sin(psi), math.cos(psi)
+    return cs * st * cp + ss * sp, ss * st * cp - cs * sp, ct * cp
+
+
+def rotor_torques(f1: float, f2: float, f3: float, f4: float, lw: float, ll: float, mu: float):
+    """tau_eta of eq. (4), N m, from the four rotor thrusts, N."""
+    return ((f2 + f3 - f1 - f4) * lw, (f1 + f2 - f3 - f4) * ll, (f2 - f1 + f4 - f3) * mu)
+
+
+def mixer(lw: float, ll: float, mu: float):
+    """The 4x4 map from rotor thrusts to (total thrust T = -u, tau_phi, tau_theta, tau_psi).
+
+    This is eq. (4) with T = f1 + f2 + f3 + f4. The paper's Lambda (eq. 32) has the pitch row with
+    the opposite sign (-l_l, -l_l, l_l, l_l); that contradicts eq. (4) and Figure 1 (rotors 1, 2 at
+    the heading side must pitch the nose up), so eq. (4) is used everywhere.
+    """
+    return ((1.0, 1.0, 1.0, 1.0),
+            (-lw, lw, lw, -lw),
+            (ll, ll, -ll, -ll),
+            (-mu, mu, -mu, mu))
+
+
+def tilt_angle(phi: float, theta: float) -> float:
+    """Angle between the body z axis and the vertical, rad."""
+    c = math.cos(phi) * math.cos(theta)
+    return math.acos(max(-1.0, min(1.0, c)))

@@ -1,0 +1,114 @@
+"""Controller (eqs. 11-22): hover, allocation against the plant's mixer, saturation, fault mode."""
+import random
+
+import pytest
+
+from quadfdi.components.base import with_values
+from quadfdi.components.controller import Controller, ControllerParams
+from quadfdi.components.plant import HUMMINGBIRD
+from quadfdi.components.rigidbody import mixer
+
+IDX = Controller.input_index()
+M = mixer(HUMMINGBIRD.l_w, HUMMINGBIRD.l_l, HUMMINGBIRD.mu)
+
+
+def mix(f):
+    return [sum(M[r][i] * f[i] for i in range(4)) for r in range(4)]
+
+
+def hover_controller():
+    c = Controller()
+    c.u[IDX["pos[3]"]] = -2.0
+    c.u[IDX["pos_ref[3]"]] = -2.0
+    return c
+
+
+def test_hover_commands_hover_thrust():
+    c = hover_controller()
+    c.step(0.0, 1e-3)
+    assert c.y[0:4] == pytest.approx([HUMMINGBIRD.hover_thrust] * 4, abs=1e-12)
+    assert c.get("mode") == 0
+
+
+def test_four_rotor_allocation_inverts_the_plant_mixer():
+    c = Controller()
+    rng = random.Random(1)
+    for _ in range(200):
+        want = (rng.uniform(5, 12), rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1),
+                rng.uniform(-0.01, 0.01))
+        f = c._allocate4(*want)
+        assert mix(f) == pytest.approx(list(want), abs=1e-12)
+
+
+def test_saturation_gives_up_yaw_first_and_stays_in_limits():
+    c = Controller()
+    f = c._allocate4(7.0, 0.0, 0.0, 0.5)  # far more yaw than four rotors can give
+    assert all(0.0 <= v <= HUMMINGBIRD.f_max for v in f)
+    got = mix(f)
+    assert got[0] == pytest.approx(7.0, abs=1e-12)  # thrust kept
+    assert got[1] == pytest.approx(0.0, abs=1e-12) and got[2] == pytest.approx(0.0, abs=1e-12)
+    assert 0.0 < got[3] < 0.5
+    f = c._allocate4(40.0, 0.0, 0.0, 0.0)
+    assert f == [HUMMINGBIRD.f_max] * 4
+
+
+@pytest.mark.parametrize("lost", [1, 2, 3, 4])
+def test_three_rotor_allocation(lost):
+    c = Controller()
+    want = (7.0, 0.02, -0.01)
+    f = c._allocate3(lost - 1, *want)
+    assert f[lost - 1] == 0.0
+    got = mix(f)
+    if all(0.0 < v < HUMMINGBIRD.f_max for i, v in enumerate(f) if i != lost - 1):
+        assert got[:3] == pytest.approx(list(want), abs=1e-12)
+    # a torque the opposite rotor would have to pull for is dropped, not turned into thrust loss
+    f = c._allocate3(lost - 1, 7.0, -0.3 * M[1][(lost + 1) % 4], -0.3 * M[2][(lost + 1) % 4])
+    assert all(0.0 <= v <= HUMMINGBIRD.f_max for v in f)
+    assert mix(f)[0] == pytest.approx(7.0, abs=1e-9)
+
+
+def test_position_error_tilts_the_right_way():
+    c = hover_controller()
+    c.u[IDX["pos_ref[1]"]] = 1.0   # target ahead (north): nose down
+    c.u[IDX["pos_ref[2]"]] = 1.0   # and to the right (east): roll right
+    c.step(0.0, 1e-3)
+    assert c.get("eta_des[2]") < -0.01
+    assert c.get("eta_des[1]") > 0.01
+
+
+def test_yaw_transformation_turns_the_targets():
+    """Eq. (19): with the body turned by 90 deg, a target ahead (north) needs roll, not pitch."""
+    c = hover_controller()
+    c.u[IDX["eta[3]"]] = 1.5707963267948966
+    c.u[IDX["yaw_ref"]] = 1.5707963267948966
+    c.u[IDX["pos_ref[1]"]] = 1.0
+    c.step(0.0, 1e-3)
+    assert abs(c.get("eta_des[2]")) < 1e-9
+    assert c.get("eta_des[1]") < -0.01  # north is to the left: roll left
+
+
+@pytest.mark.parametrize("law", [0, 1])
+def test_fault_mode_gives_up_the_isolated_rotor(law):
+    c = Controller(with_values(ControllerParams(), {"fault_law": law}))
+    c.u[IDX["pos[3]"]] = c.u[IDX["pos_ref[3]"]] = -2.0
+    c.u[IDX["fault"]] = 1
+    c.u[IDX["rotor"]] = 3
+    c.step(0.0, 1e-3)
+    assert c.get("mode") == 3
+    assert c.get("thrust_cmd[3]") == 0.0
+    assert sum(c.y[0:4]) == pytest.approx(HUMMINGBIRD.mass * HUMMINGBIRD.g, rel=1e-9)
+    # a decision without an isolated rotor keeps the normal mode
+    c.u[IDX["rotor"]] = 0
+    c.step(1e-3, 1e-3)
+    assert c.get("mode") == 0
+
+
+def test_state_round_trip():
+    a, b = hover_controller(), Controller()
+    a.u[IDX["pos_ref[1]"]] = 0.5
+    for k in range(50):
+        a.step(k * 1e-3, 1e-3)
+    b.set_state(a.get_state())
+    a.step(0.05, 1e-3)
+    b.step(0.05, 1e-3)
+    assert a.y == b.y

@@ -1,0 +1,128 @@
+"""Fault detector (eqs. 33-42, Tables 1-3) and the design of its gain L (python-control)."""
+import numpy as np
+import pytest
+
+from quadfdi.components import detector_gains
+from quadfdi.components.controller import Controller
+from quadfdi.components.design import DEFAULT_POLES, design_gains
+from quadfdi.components.detector import FaultDetector, decide
+from quadfdi.components.plant import Plant
+
+OUT = FaultDetector.output_index()
+DT = 1e-3
+
+
+def hover_loop(seconds, alpha=None, wind_moment=None, ref_x=0.0, gust_start=0.2):
+    """Plant, controller and detector in a Jacobi loop at 1 ms around a hover at 2 m."""
+    plant, ctl, det = Plant(), Controller(), FaultDetector()
+    ci = Controller.input_index()
+    det.u[0:12] = plant.y[0:12]
+    det.u[12:16] = ctl.y[0:4]
+    det.reset()
+    plant.u[0:4] = ctl.y[0:4]
+    ctl.u[ci["pos_ref[1]"]] = ref_x
+    ctl.u[ci["pos_ref[3]"]] = -2.0
+    history = []
+    for k in range(int(round(seconds / DT))):
+        ctl.u[0:12] = plant.y[0:12]
+        ctl.u[ci["fault"]], ctl.u[ci["rotor"]] = det.y[OUT["fault"]], det.y[OUT["rotor"]]
+        det.u[0:12] = plant.y[0:12]
+        det.u[12:16] = ctl.y[0:4]
+        if alpha:
+            plant.u[4:8] = alpha
+        t = k * DT
+        if wind_moment and t >= gust_start - 1e-12:
+            plant.u[11:14] = wind_moment
+        ctl.step(t, DT)
+        det.step(t, DT)
+        plant.step(t, DT)
+        plant.u[0:4] = ctl.y[0:4]
+        history.append(list(det.y))
+    return history
+
+
+def test_gain_places_the_requested_poles():
+    lgain, xi, a_lin = design_gains()
+    eig = np.sort(np.linalg.eigvals(a_lin - lgain @ np.eye(12)).real)
+    assert eig == pytest.approx(np.sort(DEFAULT_POLES), abs=1e-6)
+    a_o = a_lin - lgain
+    assert np.abs(a_o.T @ xi + xi @ a_o + np.eye(12)).max() < 1e-8
+    assert np.all(np.linalg.eigvalsh(0.5 * (xi + xi.T)) > 0)
+
+
+def test_stored_gains_are_the_designed_ones():
+    """components/detector_gains.py is what `quadfdi design` computes now (not stale)."""
+    lgain, xi, _ = design_gains()
+    assert np.array(detector_gains.L) == pytest.approx(lgain, rel=1e-9, abs=1e-9)
+    assert np.array(detector_gains.XI) == pytest.approx(xi, rel=1e-9, abs=1e-12)
+    assert tuple(detector_gains.POLES) == tuple(DEFAULT_POLES)
+
+
+def test_residues_stay_near_zero_without_fault():
+    hist = np.array(hover_loop(3.0, ref_x=1.0))  # a 1 m step: a real manoeuvre
+    res = hist[:, [0, 1, 3, 4, 5]]
+    assert np.abs(res).max() < 1e-5
+    assert hist[:, OUT["fault"]].max() == 0
+    assert hist[:, OUT["flag1"]].min() == 1 and hist[:, OUT["flag2"]].min() == 1
+    assert hist[:, OUT["alpha_hat[1]"]:OUT["alpha_hat[4]"] + 1].max() < 0.01
+
+
+def test_estimate_converges_to_a_held_loss():
+    hist = np.array(hover_loop(3.0, alpha=[0.0, 0.0, 0.4, 0.0]))
+    a = hist[-500:, OUT["alpha_hat[1]"]:OUT["alpha_hat[4]"] + 1]
+    assert a[:, 2].mean() == pytest.approx(0.4, abs=0.02)
+    assert np.abs(a[:, [0, 1, 3]]).max() < 0.05
+    assert hist[:, OUT["rotor"]].max() == 0  # 40 %: never isolated
+
+
+@pytest.mark.parametrize("rotor", [1, 2, 3, 4])
+def test_total_loss_is_isolated_fast(rotor):
+    alpha = [0.0] * 4
+    alpha[rotor - 1] = 1.0
+    hist = np.array(hover_loop(0.3, alpha=alpha))
+    isolated = np.nonzero(hist[:, OUT["rotor"]] != 0)[0]
+    assert isolated.size and hist[isolated[0], OUT["rotor"]] == rotor
+    assert (isolated[0] + 1) * DT <= 0.05
+    assert hist[isolated[0], OUT["fault"]] == 1
+
+
+def test_a_moment_gust_raises_the_alarm_but_isolates_nothing():
+    hist = np.array(hover_loop(1.5, wind_moment=[0.15, 0.0, 0.0]))
+    assert hist[:, OUT["flag1"]].min() == 0
+    assert hist[:, OUT["rotor"]].max() == 0
+    assert hist[-1, OUT["fault"]] == 0  # pulled back within the constant gust
+
+
+@pytest.mark.parametrize("fault,flag1,flag2,normal,expect_fault", [
+    (0, 1, 1, 0.0, 0), (0, 0, 1, 0.0, 1), (0, 1, 0, 0.0, 1), (0, 0, 0, 0.0, 1),
+    (1, 0, 1, 0.3, 1), (1, 1, 0, 0.3, 1), (1, 1, 1, 0.3, 1), (1, 1, 1, 0.4995, 0),
+])
+def test_table1_truth_table(fault, flag1, flag2, normal, expect_fault):
+    f, rotor, nt, cleared = decide(fault, 0, normal, flag1, flag2, (0.0,) * 4, 1e-3, 0.5, 0.8)
+    assert f == expect_fault
+    assert cleared == (fault == 1 and expect_fault == 0)
+    if fault == 1 and not (flag1 and flag2):
+        assert nt == 0.0  # any flag at fault restarts the 0.5 s count
+
+
+def test_isolation_rule():
+    a = (0.1, 0.85, 0.3, 0.0)
+    assert decide(0, 0, 0.0, 0, 1, a, 1e-3, 0.5, 0.8)[1] == 2
+    assert decide(0, 0, 0.0, 1, 1, a, 1e-3, 0.5, 0.8)[1] == 0   # no decision, no isolation
+    assert decide(1, 0, 0.0, 0, 1, (0.5, 0.7, 0, 0), 1e-3, 0.5, 0.8)[1] == 0
+    assert decide(1, 3, 0.0, 0, 1, a, 1e-3, 0.5, 0.8)[1] == 3   # held once isolated
+    assert decide(1, 3, 0.4999, 1, 1, a, 1e-3, 0.5, 0.8)[:2] == (0, 0)
+
+
+def test_state_round_trip():
+    det = FaultDetector()
+    det.reset()
+    for k in range(30):
+        det.u[12:16] = [1.0, 2.0, 1.5, 1.7]
+        det.step(k * DT, DT)
+    other = FaultDetector()
+    other.set_state(det.get_state())
+    for d in (det, other):
+        for k in range(30, 60):
+            d.step(k * DT, DT)
+    assert det.y == other.y
