@@ -1,0 +1,101 @@
+"""The paper's cases (§5) as one command: run each scenario, print one table.
+
+``quadfdi cases [--engine inprocess] [--workers N]`` runs the scenarios in ``ssp/scenarios/``
+that reproduce Figs. 10-12 and prints, per case, the detection delay, the alarms, the tracking
+errors and the spin rate; the tests assert the targets on the same summaries.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+__all__ = ["CASES", "run_cases", "format_table", "main", "predicted_spin_rate"]
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "ssp" / "scenarios"
+
+#: (name, scenario file) in the order of the paper's figures
+CASES = (
+    ("nominal", "square_nominal.json"),
+    ("LOE 20 % rotor 2", "square_rotor2_loe20.json"),
+    ("LOE 60 % rotor 2", "square_rotor2_loe60.json"),
+    ("loss rotor 1", "square_rotor1_loss.json"),
+    ("loss rotor 2", "square_rotor2_loss.json"),
+    ("loss rotor 3", "square_rotor3_loss.json"),
+    ("loss rotor 4", "square_rotor4_loss.json"),
+    ("gust", "square_gust.json"),
+    ("gust + loss rotor 2", "square_gust_rotor2_loss.json"),
+    ("hover, loss rotor 2", "hover_rotor2_loss.json"),
+)
+
+
+def predicted_spin_rate(plant_params=None) -> float:
+    """Steady yaw rate after a total loss, rad/s: the two loaded rotors carry m g and their
+    reaction torque mu m g is balanced by the yaw damping (airframe.md)."""
+    from ..components.plant import HUMMINGBIRD
+
+    p = plant_params or HUMMINGBIRD
+    return p.mu * p.mass * p.g / p.drag_r
+
+
+def _one(args) -> dict:
+    from .engine import run_scenario
+
+    path, engine = args
+    return run_scenario(path, engine=engine, quiet=True, plots=False)
+
+
+def run_cases(engine: str = "inprocess", workers: int = 2, cases=CASES) -> dict[str, dict]:
+    """{case name: summary} for every case, run on ``workers`` processes."""
+    jobs = [(str(SCENARIOS / f), engine) for _, f in cases]
+    if workers <= 1:
+        results = [_one(j) for j in jobs]
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            results = list(pool.map(_one, jobs))
+    return {name: r for (name, _), r in zip(cases, results)}
+
+
+def _f(v, fmt=".3f") -> str:
+    return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, fmt)
+
+
+def format_table(results: dict[str, dict]) -> str:
+    head = (f"{'case':<22} {'status':<9} {'delay ms':>8} {'rotor':>5} {'alarms':>6} "
+            f"{'last off s':>10} {'rms m':>7} {'max m':>7} {'after m':>7} {'final m':>8} "
+            f"{'spin rad/s':>10}")
+    lines = [head, "-" * len(head)]
+    for name, s in results.items():
+        det = s.get("detection") or {}
+        alarms = s.get("alarms") or []
+        last = alarms[-1][1] if alarms else None
+        tr = s.get("tracking") or {}
+        spin = (s.get("spin_rate") or {}).get("mean_last_2s")
+        lines.append(
+            f"{name:<22} {s['status']:<9} {_f(det.get('delay') and det['delay'] * 1e3, '.0f'):>8} "
+            f"{det.get('rotor', '-')!s:>5} {len(alarms):>6} "
+            f"{('on' if alarms and last is None else _f(last, '.2f')):>10} "
+            f"{_f(tr.get('rms')):>7} {_f(tr.get('max')):>7} {_f(tr.get('max_after_fault')):>7} "
+            f"{_f(tr.get('final'), '.4f'):>8} {_f(spin, '.1f'):>10}")
+    lines.append(f"predicted steady spin after a total loss: {predicted_spin_rate():.1f} rad/s "
+                 "(mu m g / yaw damping)")
+    return "\n".join(lines)
+
+
+def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.ArgumentParser:
+    parser = parser or argparse.ArgumentParser(prog="quadfdi cases", description=__doc__)
+    parser.add_argument("--engine", default="inprocess", help="inprocess or cosim")
+    parser.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    results = run_cases(args.engine, args.workers)
+    print(format_table(results))
+    return 0 if all(r["status"] == "completed" for r in results.values()) else 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

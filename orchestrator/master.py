@@ -1,0 +1,352 @@
+"""The fixed-step co-simulation master (libcosim's ``fixed_step_algorithm``, in Python).
+
+Time is the integer step count k times the step size: t_k = start + k dt, never a running sum.
+
+Algorithm of :meth:`Master.run`::
+
+    setup(start, stop) and set_parameters on every slave
+    enter initialization; repeat (at most max_init_passes):
+        copy every connected output to its input; stop when no output changed
+    exit initialization; observers see t_0
+    for k = 0 .. N-1:
+        apply the scenario events of step k, in file order (override / bias / reset)
+        Jacobi:       every slave does do_step(t_k, dt) from its inputs at t_k,
+                      then every output is copied to its connected inputs
+        Gauss-Seidel: in the given order each slave steps and its outputs are copied
+                      at once, so later slaves step with values at t_k + dt
+        (a copied value gets the standing override or bias of its input)
+        observers see t_{k+1}; one may stop the run (status 'crashed', e.g. the vehicle is lost)
+
+A slave raising an exception ends the run with status 'failed' and a :class:`SlaveError`
+(slave, time, message); observers still get ``finish``. Modifier meanings follow libcosim: an
+input has at most one modifier; ``override`` replaces the value, ``bias`` adds to the connected (or
+own, if unconnected) value, ``reset`` removes the modifier; a new event replaces the old one.
+
+Per step the master only indexes precomputed lists: one ``get_all_outputs`` per slave, one
+``set_inputs`` per (source, destination) pair of slaves, no name lookups. The master never
+writes files; observers do.
+"""
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass
+from typing import Any, Iterable, Sequence
+
+from .errors import QuadfdiError, SlaveError
+from .slaves import Slave
+
+__all__ = ["JACOBI", "GAUSS_SEIDEL", "Observer", "RunInfo", "RunResult", "Master"]
+
+JACOBI = "jacobi"
+GAUSS_SEIDEL = "gauss-seidel"
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """What observers are told before the run: slave and output names, step, size of the run."""
+
+    slave_names: tuple[str, ...]
+    output_names: tuple[tuple[str, ...], ...]
+    output_types: tuple[tuple[str, ...], ...]
+    step_size: float
+    start_time: float
+    n_steps: int
+
+    def locate(self, qualified: str) -> tuple[int, int] | None:
+        """``(slave index, output index)`` of ``"slave.output"``, or None if there is none."""
+        slave, _, output = qualified.partition(".")
+        try:
+            s = self.slave_names.index(slave)
+            return s, self.output_names[s].index(output)
+        except ValueError:
+            return None
+
+    def qualified_names(self) -> list[str]:
+        """Every output as ``slave.output``, slave by slave, in output order."""
+        return [f"{s}.{o}" for s, outs in zip(self.slave_names, self.output_names) for o in outs]
+
+
+@dataclass
+class RunResult:
+    """How a run ended: status 'completed' | 'crashed' | 'failed', steps done, last time (s)."""
+
+    status: str
+    steps: int
+    stop_time: float
+    reason: str | None = None  # why an observer stopped the run (status 'crashed')
+    error: SlaveError | None = None  # status 'failed'
+    wall_time: float = 0.0  # s, initialization and stepping
+
+
+class Observer:
+    """Base of observers; every method is optional.
+
+    Call order: ``start(info)`` once before initialization, ``observe(k, t, outputs)`` at t_0
+    after initialization and after every step (t = t_k, s), ``finish(result)`` once at the end,
+    also after a failure. ``outputs[s]`` is slave s's list of outputs in ``info.output_names[s]``
+    order; the inner lists are never changed afterwards (an observer may keep them), the outer
+    list is. ``observe`` returns None, or a reason (str) to stop the run as 'crashed'.
+    """
+
+    def start(self, info: RunInfo) -> None:
+        pass
+
+    def observe(self, k: int, t: float, outputs: Sequence[list]) -> str | None:
+        return None
+
+    def finish(self, result: RunResult) -> None:
+        pass
+
+
+class Master:
+    """Fixed-step master over ``slaves`` wired by ``connections``.
+
+    ``connections`` are (start_element, start_connector, end_element, end_connector) tuples from
+    an output to an input (:class:`.ssd.Connection`). ``method`` is ``"jacobi"`` (default) or
+    ``"gauss-seidel"`` with ``order`` (slave names, each once; default the slaves' order).
+    ``parameters`` maps slave names to ``{fmi_name: value}`` given to ``set_parameters``.
+    """
+
+    def __init__(self, slaves: Sequence[Slave], connections: Iterable[Sequence[str]],
+                 step_size: float, *, start_time: float = 0.0, method: str = JACOBI,
+                 order: Sequence[str] | None = None, parameters: dict | None = None,
+                 max_init_passes: int = 10):
+        if not step_size > 0.0:
+            raise ValueError(f"step_size = {step_size!r} is not allowed: a number > 0, s")
+        self.slaves = list(slaves)
+        self.step_size = float(step_size)
+        self.start_time = float(start_time)
+        self.parameters = dict(parameters or {})
+        self.max_init_passes = max_init_passes
+        self._failing = ""  # the slave being called during initialization, for errors
+        names = [s.name for s in self.slaves]
+        if len(set(names)) != len(names):
+            raise ValueError(f"slave names {names} are not allowed: each name once")
+        self._index = {n: i for i, n in enumerate(names)}
+        unknown = set(self.parameters) - set(names)
+        if unknown:
+            raise ValueError(f"parameters for {sorted(unknown)} are not allowed: slaves are "
+                             f"{names}")
+        if method not in (JACOBI, GAUSS_SEIDEL):
+            raise ValueError(f"method = {method!r} is not allowed: {JACOBI!r} | {GAUSS_SEIDEL!r}")
+        self.method = method
+        if order is None:
+            order = names
+        if sorted(order) != sorted(names):
+            raise ValueError(f"order = {list(order)} is not allowed: every slave once, of {names}")
+        self.order = [self._index[n] for n in order]
+        self._wire(connections)
+
+    def _slave(self, name: str) -> int:
+        try:
+            return self._index[name]
+        except KeyError:
+            raise QuadfdiError(f"no slave named {name!r}; slaves: "
+                               f"{', '.join(self._index)}") from None
+
+    def _wire(self, connections: Iterable[Sequence[str]]) -> None:
+        groups: dict[tuple[int, int], tuple[list[int], list[int]]] = {}
+        self._source: dict[tuple[int, int], tuple[int, int]] = {}  # (d, i) -> (s, j)
+        for se, sc, ee, ec in connections:
+            s, d = self._slave(se), self._slave(ee)
+            try:
+                j = self.slaves[s].output_names.index(sc)
+            except ValueError:
+                raise QuadfdiError(f"connection {se}.{sc} -> {ee}.{ec}: {se} has no output "
+                                   f"{sc!r}") from None
+            try:
+                i = self.slaves[d].input_names.index(ec)
+            except ValueError:
+                raise QuadfdiError(f"connection {se}.{sc} -> {ee}.{ec}: {ee} has no input "
+                                   f"{ec!r}") from None
+            if (d, i) in self._source:
+                raise QuadfdiError(f"connection {se}.{sc} -> {ee}.{ec}: the input is already fed")
+            self._source[(d, i)] = (s, j)
+            pos, dst = groups.setdefault((s, d), ([], []))
+            pos.append(j)
+            dst.append(i)
+        # (source slave, destination slave, output positions, input indices)
+        self._groups = [(s, d, tuple(p), list(i)) for (s, d), (p, i) in groups.items()]
+
+    # -- events ------------------------------------------------------------------------------
+    def _resolve_events(self, events: Iterable[Any]) -> list[tuple]:
+        out = []
+        for n, ev in enumerate(events):
+            d = self._slave(ev.model)
+            try:
+                i = self.slaves[d].input_names.index(ev.variable)
+            except ValueError:
+                raise QuadfdiError(f"event {n}: {ev.model} has no input {ev.variable!r}") from None
+            if ev.action not in ("override", "bias", "reset"):
+                raise QuadfdiError(f"event {n}: action {ev.action!r} is not allowed: "
+                                   "override | bias | reset")
+            value = ev.value
+            if ev.action != "reset" and self.slaves[d].input_types[i] == "Integer":
+                value = int(value)
+            out.append((ev.step, n, d, i, ev.action, value))
+        out.sort(key=lambda e: (e[0], e[1]))
+        return out
+
+    def _apply_event(self, ev: tuple, outs: list, mods: list, own: list) -> None:
+        _, _, d, i, action, value = ev
+        m = mods[d]
+        src = self._source.get((d, i))
+        base = outs[src[0]][src[1]] if src is not None else own[d][i]
+        if action == "reset":
+            m.pop(i, None)
+            eff = base
+        elif action == "override":
+            m[i] = (True, value)
+            eff = value
+        else:
+            m[i] = (False, value)
+            eff = base + value
+        self.slaves[d].set_inputs([i], [eff])
+
+    # -- run ---------------------------------------------------------------------------------
+    def run(self, n_steps: int, events: Iterable[Any] = (),
+            observers: Sequence[Observer] = ()) -> RunResult:
+        """Run ``n_steps`` steps from ``start_time``; ``events`` have ``step``, ``model``,
+        ``variable``, ``action``, ``value`` (:class:`.scenario.Event`)."""
+        if n_steps < 0:
+            raise ValueError(f"n_steps = {n_steps!r} is not allowed: an integer >= 0")
+        wall0 = _time.perf_counter()
+        slaves = self.slaves
+        dt, t0 = self.step_size, self.start_time
+        evs = self._resolve_events(events)
+        info = RunInfo(tuple(s.name for s in slaves), tuple(s.output_names for s in slaves),
+                       tuple(s.output_types for s in slaves), dt, t0, n_steps)
+        for ob in observers:
+            ob.start(info)
+        result = None
+        try:
+            outs = self._initialize(t0, t0 + n_steps * dt)
+        except Exception as e:  # noqa: BLE001 - any slave failure ends the run as 'failed'
+            err = e if isinstance(e, SlaveError) else SlaveError(self._failing, t0, _text(e))
+            result = RunResult("failed", 0, t0, error=err)
+        if result is None:
+            result = self._loop(n_steps, evs, outs, observers)
+        self._terminate()
+        result.wall_time = _time.perf_counter() - wall0
+        for ob in observers:
+            ob.finish(result)
+        return result
+
+    def _initialize(self, start: float, stop: float) -> list:
+        slaves = self.slaves
+        for s in slaves:
+            self._failing = s.name
+            s.setup(start, stop)
+            values = self.parameters.get(s.name)
+            if values:
+                s.set_parameters(values)
+        for s in slaves:
+            self._failing = s.name
+            s.enter_initialization()
+        outs = [s.get_all_outputs() for s in slaves]
+        for _ in range(self.max_init_passes):
+            for src, d, pos, dst in self._groups:
+                self._failing = slaves[d].name
+                o = outs[src]
+                slaves[d].set_inputs(dst, [o[p] for p in pos])
+            new = []
+            for s in slaves:
+                self._failing = s.name
+                new.append(s.get_all_outputs())
+            if new == outs:
+                break
+            outs = new
+        for s in slaves:
+            self._failing = s.name
+            s.exit_initialization()
+        return [s.get_all_outputs() for s in slaves]
+
+    def _terminate(self) -> None:
+        for s in self.slaves:
+            try:
+                s.terminate()
+            except Exception:  # noqa: BLE001 - terminate must not hide the run's own result
+                pass
+
+    def _loop(self, n_steps: int, evs: list, outs: list,
+              observers: Sequence[Observer]) -> RunResult:
+        slaves = self.slaves
+        n = len(slaves)
+        dt, t0 = self.step_size, self.start_time
+        steppers = [s.do_step for s in slaves]
+        getters = [s.get_all_outputs for s in slaves]
+        setters = [s.set_inputs for s in slaves]
+        mods: list[dict] = [{} for _ in slaves]  # per slave: input index -> (is_override, value)
+        own = [list(s.input_starts) for s in slaves]
+        groups = [(s, d, pos, dst, setters[d]) for s, d, pos, dst in self._groups]
+        seidel = self.method == GAUSS_SEIDEL
+        if seidel:
+            by_source: list[list] = [[] for _ in slaves]
+            for g in groups:
+                by_source[g[0]].append(g)
+            sequence = [(who, steppers[who], getters[who], by_source[who]) for who in self.order]
+        observe = [ob.observe for ob in observers]
+        for f in observe:
+            reason = f(0, t0, outs)
+            if reason:
+                return RunResult("crashed", 0, t0, reason=reason)
+        ev_at = 0
+        next_ev = evs[0][0] if evs else -1
+        slave_range = range(n)
+        who = 0
+        for k in range(n_steps):
+            t = t0 + k * dt
+            try:
+                if k == next_ev:
+                    while ev_at < len(evs) and evs[ev_at][0] == k:
+                        who = evs[ev_at][2]
+                        self._apply_event(evs[ev_at], outs, mods, own)
+                        ev_at += 1
+                    next_ev = evs[ev_at][0] if ev_at < len(evs) else -1
+                if seidel:
+                    for who, step, get, out_groups in sequence:
+                        step(t, dt)
+                        outs[who] = get()
+                        for src, who, pos, dst, setter in out_groups:
+                            o = outs[src]
+                            vals = [o[p] for p in pos]
+                            m = mods[who]
+                            if m:
+                                vals = _modified(m, dst, vals)
+                            setter(dst, vals)
+                else:
+                    for who in slave_range:
+                        steppers[who](t, dt)
+                    for who in slave_range:
+                        outs[who] = getters[who]()
+                    for src, who, pos, dst, setter in groups:
+                        o = outs[src]
+                        vals = [o[p] for p in pos]
+                        m = mods[who]
+                        if m:
+                            vals = _modified(m, dst, vals)
+                        setter(dst, vals)
+            except Exception as e:  # noqa: BLE001 - any slave failure ends the run as 'failed'
+                err = SlaveError(slaves[who].name, t, _text(e))
+                return RunResult("failed", k, t, error=err)
+            k1 = k + 1
+            t1 = t0 + k1 * dt
+            for f in observe:
+                reason = f(k1, t1, outs)
+                if reason:
+                    return RunResult("crashed", k1, t1, reason=reason)
+        return RunResult("completed", n_steps, t0 + n_steps * dt)
+
+
+def _modified(m: dict, dst: list, vals: list) -> list:
+    """``vals`` for inputs ``dst`` with the standing modifiers ``m`` applied."""
+    out = list(vals)
+    for n, i in enumerate(dst):
+        mod = m.get(i)
+        if mod is not None:
+            out[n] = mod[1] if mod[0] else out[n] + mod[1]
+    return out
+
+
+def _text(e: BaseException) -> str:
+    return f"{type(e).__name__}: {e}"

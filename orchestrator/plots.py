@@ -1,0 +1,228 @@
+"""PNG plots of a recorded run, in the manner of the paper's figures.
+
+* ``flight_path.png``: top view (x-y) with the waypoints, and altitude -z over time (Figs. 11-12);
+* ``fault_flags.png``: detector flag1, flag2 and fault over time with the fault intervals shaded
+  (red: alpha >= 0.99, a lost rotor; yellow: a loss of effectiveness) and the gust green (Fig. 10);
+* ``residuals.png``: residues of phi, theta, x, y, z with their adaptive bounds (Fig. 6);
+* ``fault_estimates.png``: alpha_hat and its moving average alpha_hat_ma (Figs. 8-9);
+* ``thrust_yaw.png``: rotor thrusts and yaw rate.
+
+A figure whose variables were not recorded is skipped, a panel whose variable is missing says
+so: a run without the detector still gets its flight path. Uses matplotlib's Agg canvas directly
+(no pyplot, no global backend change).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+from .observers import Recorder
+
+__all__ = ["write_plots", "RESIDUAL_INDEX"]
+
+#: residual[i] index of each plotted state, the order of eq. (31): phi, theta, psi, x, y, z, ...
+RESIDUAL_INDEX = {"phi": 1, "theta": 2, "x": 4, "y": 5, "z": 6}
+_LOST = 0.99
+_MAX_POINTS = 4000  # per line; more cannot be told apart at this size
+
+
+def _envelope(t: Sequence[float], v: Sequence[float]):
+    """``(t, v)`` thinned to about _MAX_POINTS by keeping each bucket's min and max in time
+    order, so short spikes (a residue crossing its bound) stay visible."""
+    import numpy as np
+
+    n = len(t)
+    if n <= _MAX_POINTS:
+        return t, v
+    b = -(-n // (_MAX_POINTS // 2))
+    m = n // b * b
+    tt = np.asarray(t[:m], dtype=float).reshape(-1, b)
+    vv = np.asarray(v[:m], dtype=float).reshape(-1, b)
+    i, j = vv.argmin(axis=1), vv.argmax(axis=1)
+    first, second = np.minimum(i, j), np.maximum(i, j)
+    rows = np.arange(len(vv))
+    t_out = np.column_stack([tt[rows, first], tt[rows, second]]).ravel()
+    v_out = np.column_stack([vv[rows, first], vv[rows, second]]).ravel()
+    return (np.concatenate([t_out, np.asarray(t[m:], dtype=float)]),
+            np.concatenate([v_out, np.asarray(v[m:], dtype=float)]))
+
+
+def _changes(t: Sequence[float], v: Sequence[float]):
+    """A piecewise-constant signal reduced to its change points (exact for a ``post`` step)."""
+    if not v:
+        return t, v
+    tt, vv = [t[0]], [v[0]]
+    for k in range(1, len(v)):
+        if v[k] != vv[-1]:
+            tt.append(t[k])
+            vv.append(v[k])
+    tt.append(t[-1])
+    vv.append(v[-1])
+    return tt, vv
+
+
+def _line(ax, t, v, *args, **kw):
+    ax.plot(*_envelope(t, v), *args, **kw)
+
+
+def _figure(rows: int, height: float = 2.2, width: float = 8.0):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, 0.8 + height * rows), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
+    return fig, list(axes)
+
+
+def _shade(ax, faults: Sequence[tuple], gust: tuple | None) -> None:
+    for t0, t1, rotor, a in faults:
+        ax.axvspan(t0, t1, color="red" if a >= _LOST else "gold", alpha=0.2, lw=0)
+    if gust is not None:
+        ax.axvspan(gust[0], gust[1], color="green", alpha=0.2, lw=0)
+
+
+def _missing(ax, name: str) -> None:
+    ax.text(0.5, 0.5, f"{name} not recorded", ha="center", va="center", transform=ax.transAxes,
+            color="0.4")
+
+
+def write_plots(rec: Recorder, out: str | Path, *,
+                waypoints: Sequence[tuple[float, float, float, float]] | None = None,
+                faults: Sequence[tuple[float, float, int, float]] = (),
+                gust: tuple[float, float] | None = None, title: str = "",
+                plant: str = "plant", trajectory: str = "trajectory",
+                detector: str = "detector") -> list[Path]:
+    """Write the plots into folder ``out``; returns the files written.
+
+    ``waypoints`` are ``(t, x, y, z)`` (:func:`quadfdi.components.trajectory.waypoints`),
+    ``faults`` ``(t_start, t_end, rotor, alpha)`` (:func:`.observers.fault_intervals`), ``gust``
+    ``(t_start, t_end)`` (:func:`.observers.gust_interval`).
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t = rec.times
+    col = rec.column
+    written: list[Path] = []
+
+    def save(fig, name: str) -> None:
+        if title:
+            fig.suptitle(title, fontsize=10)
+        path = out / name
+        fig.savefig(path, dpi=110)
+        written.append(path)
+
+    # flight path
+    pos = [col(f"{plant}.pos[{i}]") for i in (1, 2, 3)]
+    ref = [col(f"{trajectory}.pos_ref[{i}]") for i in (1, 2, 3)]
+    if all(p is not None for p in pos) or all(r is not None for r in ref):
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=(10, 4.5), layout="constrained")
+        FigureCanvasAgg(fig)
+        top, alt = fig.subplots(1, 2, width_ratios=(1, 1.4))
+        if all(r is not None for r in ref):
+            every = max(1, len(t) // _MAX_POINTS)
+            top.plot(ref[1][::every], ref[0][::every], "--", color="0.5", lw=1,
+                     label="reference")
+            _line(alt, t, [-z for z in ref[2]], "--", color="0.5", lw=1, label="reference")
+        if all(p is not None for p in pos):
+            every = max(1, len(t) // _MAX_POINTS)
+            top.plot(pos[1][::every], pos[0][::every], color="C0", lw=1.2, label="flight")
+            _line(alt, t, [-z for z in pos[2]], color="C0", lw=1.2, label="flight")
+        if waypoints:
+            top.plot([w[2] for w in waypoints], [w[1] for w in waypoints], "o", color="green",
+                     ms=5, label="waypoints")
+            for n, w in enumerate(waypoints, start=1):
+                top.annotate(str(n), (w[2], w[1]), textcoords="offset points", xytext=(4, 4),
+                             fontsize=8, color="green")
+        top.set_xlabel("y (east), m")
+        top.set_ylabel("x (north), m")
+        top.set_aspect("equal", adjustable="datalim")
+        top.legend(fontsize=8)
+        top.set_title("top view", fontsize=9)
+        alt.set_xlabel("time, s")
+        alt.set_ylabel("altitude -z, m")
+        _shade(alt, faults, gust)
+        alt.legend(fontsize=8)
+        alt.set_title("altitude", fontsize=9)
+        save(fig, "flight_path.png")
+
+    # fault flags (Fig. 10)
+    flags = [(n, col(f"{detector}.{n}")) for n in ("flag1", "flag2", "fault")]
+    if any(v is not None for _, v in flags):
+        fig, axes = _figure(3, 1.4)
+        for ax, (n, v) in zip(axes, flags):
+            _shade(ax, faults, gust)
+            if v is None:
+                _missing(ax, f"{detector}.{n}")
+            else:
+                ax.step(*_changes(t, v), where="post", color="C0", lw=1.2)
+            ax.set_ylabel(n)
+            ax.set_ylim(-0.15, 1.15)
+            ax.set_yticks([0, 1])
+        axes[-1].set_xlabel("time, s")
+        save(fig, "fault_flags.png")
+
+    # residues and bounds (Fig. 6)
+    res = {k: (col(f"{detector}.residual[{i}]"), col(f"{detector}.bound_upper[{i}]"),
+               col(f"{detector}.bound_lower[{i}]")) for k, i in RESIDUAL_INDEX.items()}
+    if any(r[0] is not None for r in res.values()):
+        fig, axes = _figure(len(res), 1.5)
+        for ax, (k, (r, up, lo)) in zip(axes, res.items()):
+            _shade(ax, faults, gust)
+            if r is None:
+                _missing(ax, f"residual of {k}")
+            else:
+                _line(ax, t, r, color="C3", lw=1, label="residue")
+                if up is not None:
+                    _line(ax, t, up, color="C0", lw=0.8, label="upper bound")
+                if lo is not None:
+                    _line(ax, t, lo, color="k", lw=0.8, label="lower bound")
+            ax.set_ylabel(k)
+        axes[0].legend(fontsize=7, ncol=3, loc="upper right")
+        axes[-1].set_xlabel("time, s")
+        save(fig, "residuals.png")
+
+    # fault estimates (Figs. 8-9)
+    est = [[col(f"{detector}.{b}[{i}]") for i in range(1, 5)] for b in ("alpha_hat", "alpha_hat_ma")]
+    if any(v is not None for e in est for v in e):
+        fig, axes = _figure(2, 2.0)
+        for ax, b, e in zip(axes, ("alpha_hat", "alpha_hat_ma"), est):
+            _shade(ax, faults, gust)
+            if all(v is None for v in e):
+                _missing(ax, f"{detector}.{b}")
+            for i, v in enumerate(e, start=1):
+                if v is not None:
+                    _line(ax, t, v, lw=1, label=f"rotor {i}")
+            ax.set_ylabel(b)
+        axes[0].legend(fontsize=7, ncol=4, loc="upper left")
+        axes[-1].set_xlabel("time, s")
+        save(fig, "fault_estimates.png")
+
+    # rotor thrusts and yaw rate
+    thrust = [col(f"{plant}.thrust[{i}]") for i in range(1, 5)]
+    yaw = col(f"{plant}.omega[3]")
+    yaw_name = "body rate r"
+    if yaw is None:
+        yaw, yaw_name = col(f"{plant}.eta_dot[3]"), "psi_dot"
+    if any(v is not None for v in thrust) or yaw is not None:
+        fig, axes = _figure(2, 2.0)
+        _shade(axes[0], faults, gust)
+        _shade(axes[1], faults, gust)
+        if all(v is None for v in thrust):
+            _missing(axes[0], f"{plant}.thrust")
+        for i, v in enumerate(thrust, start=1):
+            if v is not None:
+                _line(axes[0], t, v, lw=1, label=f"rotor {i}")
+        axes[0].set_ylabel("thrust, N")
+        axes[0].legend(fontsize=7, ncol=4, loc="upper left")
+        if yaw is None:
+            _missing(axes[1], "yaw rate")
+        else:
+            _line(axes[1], t, yaw, color="C4", lw=1)
+        axes[1].set_ylabel(f"yaw rate ({yaw_name}), rad/s")
+        axes[1].set_xlabel("time, s")
+        save(fig, "thrust_yaw.png")
+    return written

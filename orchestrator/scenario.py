@@ -1,0 +1,364 @@
+"""Scenario files: libcosim's format (JSON, or YAML for .yaml/.yml) plus a few keys of ours.
+
+Example::
+
+    {"description": "Rotor 2 lost at 3 s on the square course",
+     "end": 20.0, "stepSize": 0.001,
+     "defaults": {"model": "plant", "action": "override"},
+     "events": [{"time": 3.0, "variable": "alpha[2]", "value": 1.0}],
+     "parameters": {"wind.gust_force[1]": 3.0},
+     "seed": 7,
+     "system": "../"}
+
+Keys (all optional except as noted):
+
+``description``  free text.
+``end``          stop time of the run, s, > 0 (default: the SSD's stopTime). libcosim resets every
+                 modifier at ``end``, so a lasting fault needs ``end`` at or after the stop time.
+``stepSize``     communication step, s, > 0, dividing ``end`` to 1e-9 relative (default: the SSD's
+                 osp:FixedStepAlgorithm baseStepSize).
+``defaults``     ``model``, ``variable``, ``action`` used by events that omit them.
+``events``       list of ``{time, model, variable, action, value}``: at ``time`` (s, on the step
+                 grid, within [0, end]) the input ``model.variable`` gets ``action``:
+                 ``override`` (replace the value by ``value`` until reset), ``bias`` (add
+                 ``value`` to the connected or own value until reset) or ``reset`` (remove the
+                 modifier; ``value`` not needed). A later event on the same variable replaces the
+                 earlier modifier, as in libcosim. Event times count from t = 0.
+``parameters``   ``{"component.name": value}`` set before initialization (``name`` as in the
+                 component's Params, vectors as ``name[i]`` or a list for the whole vector).
+``seed``         integer >= 0 given to every component with a ``seed`` parameter unless
+                 ``parameters`` sets it.
+``system``       path of the system (a folder holding SystemStructure.ssd, an .ssd or an .ssp),
+                 relative to the scenario file. Without it the project's own ``ssp/`` folder is
+                 used: :data:`DEFAULT_SYSTEM`, found from this source tree
+                 (``Path(__file__).resolve().parents[1] / "ssp"``), so it exists in a checkout or an
+                 editable install, not in a wheel.
+
+Every problem is an :class:`InputFileError` naming the file, the field (``events[2].variable``),
+the value and what is allowed.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+from ..components.base import ParameterError, param_names, param_values, with_values
+from .errors import InputFileError
+from .ssd import SystemStructure, load_ssd
+
+__all__ = ["DEFAULT_SYSTEM", "ACTIONS", "Event", "Scenario", "load_scenario", "read_mapping"]
+
+#: the project's own system: ``ssp/`` at the top of the source tree
+DEFAULT_SYSTEM = Path(__file__).resolve().parents[1] / "ssp"
+#: the modifier actions of libcosim's scenario format
+ACTIONS = ("override", "bias", "reset")
+
+_TOP_KEYS = ("description", "end", "stepSize", "defaults", "events", "parameters", "seed",
+             "system")
+_DEFAULT_KEYS = ("model", "variable", "action")
+_EVENT_KEYS = ("time", "model", "variable", "action", "value")
+_GRID_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Event:
+    """One scenario event, checked: applied before the step that starts at ``step * step_size``."""
+
+    index: int  # position in the file's event list, 0-based
+    time: float  # s
+    step: int
+    model: str
+    variable: str
+    action: str  # override | bias | reset
+    value: float | int | None
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A checked scenario bound to its system.
+
+    ``params`` holds each component's Params with the scenario's parameters and seed applied;
+    ``parameters`` the same values as ``{model: {fmi_name: value}}`` (what an FMU slave would be
+    given); ``classes`` the component class of each element.
+    """
+
+    file: Path
+    description: str
+    end: float  # s
+    step_size: float  # s
+    n_steps: int
+    events: tuple[Event, ...]
+    parameters: dict
+    params: dict
+    seed: int | None
+    system_path: Path
+    system: SystemStructure
+    classes: dict = field(default_factory=dict)
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _no_duplicates(file: Path):
+    def hook(pairs):
+        out = {}
+        for k, v in pairs:
+            if k in out:
+                raise InputFileError(file, k, v, f"each key once (also given as {out[k]!r})")
+            out[k] = v
+        return out
+    return hook
+
+
+def read_mapping(path: str | Path) -> dict:
+    """The top-level mapping of a JSON (.json) or YAML (.yaml/.yml) file; InputFileError if the
+    file is missing, unreadable, malformed or not a mapping."""
+    file = Path(path)
+    suffix = file.suffix.lower()
+    if suffix not in (".json", ".yaml", ".yml"):
+        raise InputFileError(file, "(file)", file.name, "a .json, .yaml or .yml scenario file")
+    try:
+        text = file.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputFileError(file, "(file)", str(file), "an existing scenario file") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputFileError(file, "(file)", str(file), f"a readable UTF-8 file ({e})") from None
+    if suffix == ".json":
+        try:
+            data = json.loads(text, object_pairs_hook=_no_duplicates(file))
+        except json.JSONDecodeError as e:
+            raise InputFileError(file, "(syntax)", f"line {e.lineno}, column {e.colno}",
+                                 f"valid JSON ({e.msg})") from None
+    else:
+        import yaml
+
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as e:
+            mark = getattr(e, "problem_mark", None)
+            where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "?"
+            raise InputFileError(file, "(syntax)", where,
+                                 f"valid YAML ({getattr(e, 'problem', None) or e})") from None
+    if not isinstance(data, dict):
+        raise InputFileError(file, "(top level)", type(data).__name__, "a mapping of keys")
+    return data
+
+
+def load_scenario(path: str | Path,
+                  registry: Mapping[str, type] | Callable[[str], type] | None = None,
+                  ) -> Scenario:
+    """Read and check a scenario file and the system it runs on.
+
+    ``registry`` maps an SSD component's source stem (``resources/plant.fmu`` -> ``plant``) to its
+    component class; default :func:`quadfdi.components.component_class`. Checks every key, event
+    and parameter against the system's components; see the module docstring.
+    """
+    file = Path(path)
+    data = read_mapping(file)
+    for key in data:
+        if key not in _TOP_KEYS:
+            raise InputFileError(file, str(key), data[key], "one of the keys " + ", ".join(_TOP_KEYS))
+
+    system_path = _system_path(file, data)
+    system = load_ssd(system_path)
+    classes = _classes(file, system, registry)
+
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise InputFileError(file, "description", description, "a string")
+    ex = system.experiment
+    if ex.start != 0.0:
+        raise InputFileError(system.file, "DefaultExperiment.startTime", ex.start,
+                             "0 (scenario times count from 0)")
+    end = _positive(file, data, "end", ex.stop, "stopTime")
+    step = _positive(file, data, "stepSize", ex.step_size, "osp:FixedStepAlgorithm baseStepSize")
+    n_steps = round(end / step)
+    if n_steps < 1 or abs(n_steps * step - end) > _GRID_TOL * end:
+        raise InputFileError(file, "stepSize", step,
+                             f"a step that divides end = {end:g} s (end / stepSize = "
+                             f"{end / step:.10g} is not an integer)")
+
+    events = _events(file, data, classes, end, step)
+    seed = data.get("seed")
+    if seed is not None and (not isinstance(seed, int) or isinstance(seed, bool) or seed < 0):
+        raise InputFileError(file, "seed", seed, "an integer >= 0")
+    parameters, params = _parameters(file, data, classes, seed)
+    return Scenario(file=file, description=description, end=float(end), step_size=float(step),
+                    n_steps=n_steps, events=tuple(events), parameters=parameters, params=params,
+                    seed=seed, system_path=system_path, system=system, classes=classes)
+
+
+def _system_path(file: Path, data: dict) -> Path:
+    value = data.get("system")
+    if value is None:
+        return DEFAULT_SYSTEM
+    if not isinstance(value, str) or not value:
+        raise InputFileError(file, "system", value, "a path to a system folder, .ssd or .ssp")
+    p = (file.parent / value).resolve()
+    ok = (p.is_dir() and (p / "SystemStructure.ssd").is_file()) or \
+        (p.is_file() and p.suffix.lower() in (".ssd", ".ssp"))
+    if not ok:
+        raise InputFileError(file, "system", value,
+                             f"a folder holding SystemStructure.ssd, an .ssd or an .ssp file, "
+                             f"relative to the scenario file (looked at {p})")
+    return p
+
+
+def _classes(file: Path, system: SystemStructure, registry) -> dict[str, type]:
+    if registry is None:
+        from ..components import component_class as registry
+    lookup = registry.__getitem__ if isinstance(registry, Mapping) else registry
+    out: dict[str, type] = {}
+    for el in system.elements:
+        try:
+            out[el.name] = lookup(el.stem)
+        except KeyError:
+            raise InputFileError(system.file, f"Component[{el.name}].source", el.source,
+                                 "a source whose stem names a known component") from None
+        except ImportError as e:
+            raise InputFileError(system.file, f"Component[{el.name}].source", el.source,
+                                 f"a component that can be imported ({e})") from None
+    return out
+
+
+def _positive(file: Path, data: dict, key: str, default: float | None, ssd_name: str) -> float:
+    value = data.get(key, default)
+    if value is None:
+        raise InputFileError(file, key, None, f"a number > 0, s (the system gives no {ssd_name})")
+    if not _is_number(value) or not math.isfinite(value) or value <= 0:
+        raise InputFileError(file, key, value, "a finite number > 0, s")
+    return float(value)
+
+
+def _events(file: Path, data: dict, classes: dict[str, type], end: float,
+            step: float) -> list[Event]:
+    defaults = data.get("defaults", {})
+    if not isinstance(defaults, dict):
+        raise InputFileError(file, "defaults", defaults, "a mapping with model, variable, action")
+    for key, value in defaults.items():
+        if key not in _DEFAULT_KEYS:
+            raise InputFileError(file, f"defaults.{key}", value,
+                                 "one of the keys " + ", ".join(_DEFAULT_KEYS))
+    raw = data.get("events", [])
+    if not isinstance(raw, list):
+        raise InputFileError(file, "events", raw, "a list of events")
+    out: list[Event] = []
+    for n, ev in enumerate(raw):
+        where = f"events[{n}]"
+        if not isinstance(ev, dict):
+            raise InputFileError(file, where, ev, "a mapping with time, model, variable, action, "
+                                 "value")
+        for key, value in ev.items():
+            if key not in _EVENT_KEYS:
+                raise InputFileError(file, f"{where}.{key}", value,
+                                     "one of the keys " + ", ".join(_EVENT_KEYS))
+        t = ev.get("time")
+        if not _is_number(t) or not math.isfinite(t) or not 0.0 <= t <= end:
+            raise InputFileError(file, f"{where}.time", t, f"a time within [0, end = {end:g}] s")
+        k = round(t / step)
+        if abs(k * step - t) > _GRID_TOL * max(abs(t), step):
+            raise InputFileError(file, f"{where}.time", t,
+                                 f"a time on the step grid (a multiple of stepSize = {step:g} s)")
+        model = _given(file, ev, defaults, "model", where)
+        if model not in classes:
+            raise InputFileError(file, f"{where}.model", model,
+                                 "one of the components: " + ", ".join(classes))
+        variable = _given(file, ev, defaults, "variable", where)
+        inputs = {v.name: v for v in classes[model].INPUTS}
+        if variable not in inputs:
+            raise InputFileError(file, f"{where}.variable", variable,
+                                 f"an input of {model}: " + (_names(inputs) or "it has none"))
+        action = _given(file, ev, defaults, "action", where)
+        if action not in ACTIONS:
+            raise InputFileError(file, f"{where}.action", action, " | ".join(ACTIONS))
+        value = ev.get("value")
+        if action == "reset":
+            if value is not None and not _is_number(value):
+                raise InputFileError(file, f"{where}.value", value, "a number or nothing (reset)")
+            value = None
+        else:
+            if not _is_number(value) or not math.isfinite(value):
+                raise InputFileError(file, f"{where}.value", value,
+                                     f"a finite number (the {action} of {model}.{variable})")
+            if inputs[variable].type == "Integer":
+                if not float(value).is_integer():
+                    raise InputFileError(file, f"{where}.value", value,
+                                         f"an integer ({model}.{variable} is an Integer)")
+                value = int(value)
+            else:
+                value = float(value)
+        out.append(Event(n, float(t), k, model, variable, action, value))
+    return out
+
+
+def _names(names) -> str:
+    """A short list of names for a message: vectors collapse to ``base[1..n]``."""
+    bases: dict[str, int] = {}
+    for name in names:
+        base = name.split("[", 1)[0]
+        bases[base] = bases.get(base, 0) + 1
+    return ", ".join(f"{b}[1..{n}]" if n > 1 or b not in names else b for b, n in bases.items())
+
+
+def _given(file: Path, ev: dict, defaults: dict, key: str, where: str) -> str:
+    value = ev.get(key, defaults.get(key))
+    if not isinstance(value, str):
+        raise InputFileError(file, f"{where}.{key}", value,
+                             "a string, given in the event or in defaults")
+    return value
+
+
+def _parameters(file: Path, data: dict, classes: dict[str, type],
+                seed: int | None) -> tuple[dict, dict]:
+    raw = data.get("parameters", {})
+    if not isinstance(raw, dict):
+        raise InputFileError(file, "parameters", raw, 'a mapping {"component.name": value}')
+    values: dict[str, dict[str, Any]] = {name: {} for name in classes}
+    keys: dict[tuple[str, str], str] = {}
+    for key, value in raw.items():
+        where = f"parameters[{key!r}]"
+        model, dot, name = str(key).partition(".")
+        if not dot or not name:
+            raise InputFileError(file, where, key, '"component.name", e.g. "plant.m_body"')
+        if model not in classes:
+            raise InputFileError(file, where, key,
+                                 "a parameter of one of the components: " + ", ".join(classes))
+        if isinstance(value, list):  # a whole vector
+            items = [(f"{name}[{i}]", v) for i, v in enumerate(value, start=1)]
+        else:
+            items = [(name, value)]
+        for fmi_name, v in items:
+            values[model][fmi_name] = v
+            keys[(model, fmi_name)] = key
+    params: dict[str, Any] = {}
+    for model, cls in classes.items():
+        defaults = cls.default_params()
+        given = values[model]
+        if seed is not None and "seed" in param_names(defaults) and "seed" not in given:
+            given["seed"] = seed
+        try:
+            p = with_values(defaults, given)
+        except KeyError as e:
+            bad = e.args[0]
+            raise InputFileError(file, f"parameters[{keys.get((model, bad), model + '.' + bad)!r}]",
+                                 f"{model}.{bad}", f"a parameter of {model}: "
+                                 + _names(param_names(defaults))) from None
+        except ParameterError as e:
+            key = keys.get((model, e.name), f"{model}.{e.name}")
+            raise InputFileError(file, f"parameters[{key!r}]", e.value, e.allowed) from None
+        try:
+            cls(p)  # the constructor checks the ranges and the class's cross-field rules
+        except ParameterError as e:
+            key = keys.get((model, e.name))
+            where = f"parameters[{key!r}]" if key else \
+                f"parameters (giving {model}.{e.name})"
+            raise InputFileError(file, where, e.value, e.allowed) from None
+        params[model] = p
+        coerced = param_values(p)
+        values[model] = {n: coerced[n] for n in given}
+    return values, params

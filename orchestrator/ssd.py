@@ -1,0 +1,399 @@
+"""Read an SSP 1.0 system structure description (``SystemStructure.ssd``) into a small model.
+
+Supported: one flat system of FMU components (``ssd:Component``) with typed connectors
+(``ssc:Real`` with a unit declared in ``ssd:Units``, ``ssc:Integer``, ``ssc:Boolean``), connections
+from an output (``startElement``/``startConnector``) to an input (``endElement``/``endConnector``;
+libcosim reads them in that order), and ``ssd:DefaultExperiment`` with the OSP step-size annotation
+``<osp:Algorithm><osp:FixedStepAlgorithm baseStepSize="..."/></osp:Algorithm>`` (a bare
+``osp:FixedStepAlgorithm`` is accepted too). Nested systems, signal dictionaries, parameter
+bindings and connection transformations are refused with an :class:`InputFileError` rather than
+ignored. Documents with a DOCTYPE (and so any entity declaration) are refused before use; the
+parser never resolves entities nor touches the network.
+"""
+from __future__ import annotations
+
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path, PurePosixPath
+from typing import Any, Mapping, NamedTuple
+
+from lxml import etree
+
+from .errors import InputFileError
+
+__all__ = [
+    "SSD_FILE",
+    "Connector",
+    "Element",
+    "Connection",
+    "DefaultExperiment",
+    "SystemStructure",
+    "ConnectorMismatch",
+    "locate_ssd",
+    "load_ssd",
+    "check_connectors",
+]
+
+SSD_FILE = "SystemStructure.ssd"
+_SSD = "{http://ssp-standard.org/SSP1/SystemStructureDescription}"
+_SSC = "{http://ssp-standard.org/SSP1/SystemStructureCommon}"
+_OSP = "{http://opensimulationplatform.com/SSP/OSPAnnotations}"
+_KINDS = ("input", "output", "parameter", "calculatedParameter", "inout")
+_TYPES = ("Real", "Integer", "Boolean")
+_FMU_TYPE = "application/x-fmu-sharedlibrary"
+
+
+@dataclass(frozen=True)
+class Connector:
+    """One connector: name (the variable's FMI name), kind, type ('Real'|'Integer'|'Boolean'),
+    unit ('' for none)."""
+
+    name: str
+    kind: str
+    type: str
+    unit: str = ""
+
+
+@dataclass(frozen=True)
+class Element:
+    """One component: its name in the system, its source URI and its connectors."""
+
+    name: str
+    source: str
+    connectors: tuple[Connector, ...]
+    _by_name: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def __post_init__(self):
+        self._by_name.update((c.name, c) for c in self.connectors)
+
+    @property
+    def stem(self) -> str:
+        """The source file's stem: ``resources/plant.fmu`` -> ``plant``."""
+        return PurePosixPath(self.source).stem
+
+    def connector(self, name: str) -> Connector | None:
+        return self._by_name.get(name)
+
+
+class Connection(NamedTuple):
+    """Data flows from ``start_element.start_connector`` (an output) to the end (an input)."""
+
+    start_element: str
+    start_connector: str
+    end_element: str
+    end_connector: str
+
+
+@dataclass(frozen=True)
+class DefaultExperiment:
+    """Start and stop time, s, and the fixed base step, s (None where the SSD gives none)."""
+
+    start: float = 0.0
+    stop: float | None = None
+    step_size: float | None = None
+
+
+@dataclass(frozen=True)
+class SystemStructure:
+    """A parsed SSD: where it came from, its elements, connections, units and experiment."""
+
+    file: Path
+    name: str
+    elements: tuple[Element, ...]
+    connections: tuple[Connection, ...]
+    units: dict = field(default_factory=dict)  # unit name -> {base unit exponent: int, factor, offset}
+    experiment: DefaultExperiment = DefaultExperiment()
+
+    def element(self, name: str) -> Element | None:
+        for e in self.elements:
+            if e.name == name:
+                return e
+        return None
+
+
+class ConnectorMismatch(NamedTuple):
+    """A disagreement between an SSD connector and the component class behind it."""
+
+    element: str
+    connector: str
+    aspect: str  # 'missing in class', 'missing in SSD', 'kind', 'type', 'unit'
+    in_ssd: Any
+    in_class: Any
+
+    def __str__(self) -> str:
+        return (f"{self.element}.{self.connector}: {self.aspect} "
+                f"(SSD: {self.in_ssd!r}, class: {self.in_class!r})")
+
+
+def locate_ssd(path: str | Path) -> Path:
+    """The SSD file or .ssp archive behind ``path`` (a folder holding SystemStructure.ssd, an .ssd
+    file, or an .ssp archive); InputFileError when there is none."""
+    p = Path(path)
+    if p.is_dir():
+        q = p / SSD_FILE
+        if q.is_file():
+            return q
+        raise InputFileError(p, "(folder)", str(p), f"a folder holding {SSD_FILE}")
+    if p.is_file() and p.suffix.lower() in (".ssd", ".ssp"):
+        return p
+    raise InputFileError(p, "(file)", str(p),
+                         f"an existing folder holding {SSD_FILE}, an .ssd file or an .ssp archive")
+
+
+def _read_bytes(p: Path) -> bytes:
+    if p.suffix.lower() == ".ssp":
+        try:
+            with zipfile.ZipFile(p) as z:
+                return z.read(SSD_FILE)
+        except (zipfile.BadZipFile, KeyError) as e:
+            raise InputFileError(p, "(archive)", str(p),
+                                 f"a zip archive holding {SSD_FILE} ({e})") from None
+    return p.read_bytes()
+
+
+def _parse_xml(file: Path, data: bytes) -> etree._Element:
+    parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False,
+                             dtd_validation=False, huge_tree=False, remove_comments=True,
+                             remove_pis=True)
+    try:
+        root = etree.fromstring(data, parser)
+    except etree.XMLSyntaxError as e:
+        raise InputFileError(file, "(syntax)", f"line {e.lineno}, column {e.offset}",
+                             f"well-formed XML ({e.msg})") from None
+    info = root.getroottree().docinfo
+    if info.doctype or info.internalDTD is not None or info.externalDTD is not None:
+        raise InputFileError(file, "DOCTYPE", info.doctype or "<!DOCTYPE ...>",
+                             "no DOCTYPE or entity declarations in a system structure")
+    return root
+
+
+def _where(el: etree._Element, what: str = "") -> str:
+    tag = etree.QName(el).localname
+    name = el.get("name")
+    label = f"{tag}[{name}]" if name is not None else tag
+    return f"{label} (line {el.sourceline}){'.' + what if what else ''}"
+
+
+def _float(file: Path, el: etree._Element, attr: str, default: float | None) -> float | None:
+    text = el.get(attr)
+    if text is None:
+        return default
+    try:
+        return float(text)
+    except ValueError:
+        raise InputFileError(file, _where(el, attr), text, "a number") from None
+
+
+def load_ssd(path: str | Path) -> SystemStructure:
+    """Parse and check the SSD behind ``path`` (see :func:`locate_ssd`).
+
+    Checks: unique element and connector names, known connector kinds and types, declared units,
+    connections whose ends exist and go from an output to an input of the same type and unit, at
+    most one connection into each input. Every problem is an :class:`InputFileError` naming the
+    file, the element (with its line), the value found and what is allowed.
+    """
+    file = locate_ssd(path)
+    root = _parse_xml(file, _read_bytes(file))
+    if root.tag != _SSD + "SystemStructureDescription":
+        raise InputFileError(file, "root element", etree.QName(root).text,
+                             "ssd:SystemStructureDescription of SSP 1.0")
+    version = root.get("version", "")
+    if not version.startswith("1."):
+        raise InputFileError(file, _where(root, "version"), version, "1.x (SSP 1.0)")
+    units = _units(file, root)
+    system = root.find(_SSD + "System")
+    if system is None:
+        raise InputFileError(file, _where(root), "no ssd:System", "exactly one ssd:System")
+    elements = _elements(file, system, units)
+    connections = _connections(file, system, {e.name: e for e in elements})
+    return SystemStructure(file=file, name=system.get("name", root.get("name", "")),
+                           elements=tuple(elements), connections=tuple(connections),
+                           units=units, experiment=_experiment(file, root))
+
+
+def _units(file: Path, root: etree._Element) -> dict:
+    units: dict[str, dict] = {}
+    block = root.find(_SSD + "Units")
+    if block is None:
+        return units
+    for u in block.findall(_SSC + "Unit"):
+        name = u.get("name", "")
+        if name in units:
+            raise InputFileError(file, _where(u, "name"), name, "each unit declared once")
+        base = u.find(_SSC + "BaseUnit")
+        exps: dict[str, float] = {}
+        if base is not None:
+            for k, v in base.attrib.items():
+                try:
+                    exps[k] = float(v) if k in ("factor", "offset") else int(v)
+                except ValueError:
+                    raise InputFileError(file, _where(base, k), v, "a number") from None
+        units[name] = exps
+    return units
+
+
+def _elements(file: Path, system: etree._Element, units: dict) -> list[Element]:
+    out: list[Element] = []
+    seen: set[str] = set()
+    block = system.find(_SSD + "Elements")
+    if block is None:
+        return out
+    for el in block:
+        tag = etree.QName(el).localname
+        if el.tag != _SSD + "Component":
+            raise InputFileError(file, _where(el), f"ssd:{tag}",
+                                 "ssd:Component (nested systems and signal dictionaries are "
+                                 "not supported)")
+        name = el.get("name", "")
+        if not name or name in seen:
+            raise InputFileError(file, _where(el, "name"), name, "a unique, non-empty name")
+        seen.add(name)
+        kind = el.get("type", _FMU_TYPE)
+        if kind != _FMU_TYPE:
+            raise InputFileError(file, _where(el, "type"), kind, _FMU_TYPE)
+        source = el.get("source")
+        if not source:
+            raise InputFileError(file, _where(el, "source"), source, "a source URI such as "
+                                 "resources/<name>.fmu")
+        if el.find(_SSD + "ParameterBindings") is not None:
+            raise InputFileError(file, _where(el, "ParameterBindings"), "ssd:ParameterBindings",
+                                 "none: set parameters in the scenario file (parameter bindings "
+                                 "are not supported yet)")
+        out.append(Element(name, source, tuple(_connectors(file, el, units))))
+    return out
+
+
+def _connectors(file: Path, comp: etree._Element, units: dict) -> list[Connector]:
+    out: list[Connector] = []
+    seen: set[str] = set()
+    block = comp.find(_SSD + "Connectors")
+    if block is None:
+        return out
+    for c in block.findall(_SSD + "Connector"):
+        name = c.get("name", "")
+        if not name or name in seen:
+            raise InputFileError(file, _where(c, "name"), name,
+                                 f"a unique, non-empty connector name within {comp.get('name')}")
+        seen.add(name)
+        kind = c.get("kind", "")
+        if kind not in _KINDS:
+            raise InputFileError(file, _where(c, "kind"), kind, " | ".join(_KINDS))
+        typed = [t for t in c if isinstance(t.tag, str) and t.tag.startswith(_SSC)]
+        if not typed:
+            raise InputFileError(file, _where(c), "no type",
+                                 "a type element: " + ", ".join(f"ssc:{t}" for t in _TYPES))
+        ctype = etree.QName(typed[0]).localname
+        if ctype not in _TYPES:
+            raise InputFileError(file, _where(c), f"ssc:{ctype}",
+                                 ", ".join(f"ssc:{t}" for t in _TYPES))
+        unit = typed[0].get("unit", "") if ctype == "Real" else ""
+        if unit and unit not in units:
+            raise InputFileError(file, _where(c, "unit"), unit,
+                                 "a unit declared in ssd:Units: " + (", ".join(units) or "none"))
+        out.append(Connector(name, kind, ctype, unit))
+    return out
+
+
+def _connections(file: Path, system: etree._Element,
+                 elements: dict[str, Element]) -> list[Connection]:
+    out: list[Connection] = []
+    fed: dict[tuple[str, str], etree._Element] = {}
+    block = system.find(_SSD + "Connections")
+    if block is None:
+        return out
+    for c in block.findall(_SSD + "Connection"):
+        ends = []
+        for side, kind in (("start", "output"), ("end", "input")):
+            ename = c.get(side + "Element")
+            cname = c.get(side + "Connector", "")
+            if ename is None:
+                raise InputFileError(file, _where(c, side + "Element"), None,
+                                     "the name of a component (connections to the system's own "
+                                     "connectors are not supported)")
+            el = elements.get(ename)
+            if el is None:
+                raise InputFileError(file, _where(c, side + "Element"), ename,
+                                     "one of the components: " + ", ".join(elements))
+            conn = el.connector(cname)
+            if conn is None:
+                raise InputFileError(file, _where(c, side + "Connector"), f"{ename}.{cname}",
+                                     f"a connector of {ename}")
+            if conn.kind != kind:
+                raise InputFileError(file, _where(c, side + "Connector"),
+                                     f"{ename}.{cname} (kind {conn.kind})",
+                                     f"an {kind} at the {side} of a connection (data flow from "
+                                     "startConnector to endConnector)")
+            ends.append((ename, conn))
+        (se, sc), (ee, ec) = ends
+        if sc.type != ec.type:
+            raise InputFileError(file, _where(c), f"{se}.{sc.name} ({sc.type}) -> "
+                                 f"{ee}.{ec.name} ({ec.type})", "connectors of the same type")
+        if sc.unit != ec.unit:
+            raise InputFileError(file, _where(c), f"{se}.{sc.name} [{sc.unit}] -> "
+                                 f"{ee}.{ec.name} [{ec.unit}]", "connectors of the same unit")
+        if any(isinstance(t.tag, str) and t.tag.startswith(_SSC) for t in c):
+            raise InputFileError(file, _where(c), "a transformation",
+                                 "none (connection transformations are not supported)")
+        key = (ee, ec.name)
+        if key in fed:
+            raise InputFileError(file, _where(c, "endConnector"), f"{ee}.{ec.name}",
+                                 f"an input fed by one connection only (already fed at line "
+                                 f"{fed[key].sourceline})")
+        fed[key] = c
+        out.append(Connection(se, sc.name, ee, ec.name))
+    return out
+
+
+def _experiment(file: Path, root: etree._Element) -> DefaultExperiment:
+    ex = root.find(_SSD + "DefaultExperiment")
+    if ex is None:
+        return DefaultExperiment()
+    start = _float(file, ex, "startTime", 0.0)
+    stop = _float(file, ex, "stopTime", None)
+    step = None
+    for algo in ex.iter(_OSP + "FixedStepAlgorithm"):
+        step = _float(file, algo, "baseStepSize", None)
+        if step is None or not step > 0.0:
+            raise InputFileError(file, _where(algo, "baseStepSize"), algo.get("baseStepSize"),
+                                 "a step size > 0, s")
+        break
+    if stop is not None and not stop > start:
+        raise InputFileError(file, _where(ex, "stopTime"), stop, f"greater than startTime {start:g}")
+    return DefaultExperiment(start, stop, step)
+
+
+def check_connectors(system: SystemStructure, classes: Mapping[str, type],
+                     complete: bool = True) -> list[ConnectorMismatch]:
+    """Compare every element's connectors with its component class's ``INPUTS``/``OUTPUTS``.
+
+    ``classes`` maps element names to component classes (elements without a class are skipped).
+    Each SSD input/output connector must be a variable of the class with the same kind, type and
+    unit; with ``complete`` every class variable must also have a connector. Returns the
+    disagreements (empty when the SSD and the classes agree).
+    """
+    out: list[ConnectorMismatch] = []
+    for el in system.elements:
+        cls = classes.get(el.name)
+        if cls is None:
+            continue
+        variables = {v.name: ("input", v) for v in cls.INPUTS}
+        variables.update((v.name, ("output", v)) for v in cls.OUTPUTS)
+        for c in el.connectors:
+            if c.kind not in ("input", "output"):
+                continue
+            if c.name not in variables:
+                out.append(ConnectorMismatch(el.name, c.name, f"missing in {cls.__name__}",
+                                             c.kind, None))
+                continue
+            kind, var = variables[c.name]
+            if kind != c.kind:
+                out.append(ConnectorMismatch(el.name, c.name, "kind", c.kind, kind))
+            if var.type != c.type:
+                out.append(ConnectorMismatch(el.name, c.name, "type", c.type, var.type))
+            elif var.type == "Real" and var.unit != c.unit:
+                out.append(ConnectorMismatch(el.name, c.name, "unit", c.unit, var.unit))
+        if complete:
+            for name, (kind, var) in variables.items():
+                if el.connector(name) is None:
+                    out.append(ConnectorMismatch(el.name, name, "missing in SSD", None, kind))
+    return out

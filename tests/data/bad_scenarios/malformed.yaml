@@ -1,0 +1,2 @@
+end: 1.0
+events: [ {time: 0.5

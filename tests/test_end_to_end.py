@@ -1,0 +1,40 @@
+"""The whole pipeline on the project's own system (ssp/): plant, controller, detector,
+trajectory, wind, a rotor loss, results and plots. Short (0.5 s of flight); the full 20 s
+scenarios are the closed-loop tests' job."""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from quadfdi.orchestrator.engine import run_scenario
+
+pytest.importorskip("quadfdi.components.controller")
+
+
+def test_short_rotor_loss_on_the_default_system(tmp_path):
+    path = tmp_path / "short.json"  # no "system": the project's ssp/ folder
+    path.write_text(json.dumps({
+        "description": "rotor 2 lost at 0.2 s", "end": 0.5, "stepSize": 0.001,
+        "defaults": {"model": "plant", "action": "override"},
+        "events": [{"time": 0.2, "variable": "alpha[2]", "value": 1.0}]}))
+    out = tmp_path / "out"
+    s = run_scenario(path, out=out, quiet=True)
+    assert s["status"] in ("completed", "crashed")
+    assert s["steps"] == 500 or s["status"] == "crashed"
+    assert s["fault"] == {"onset": 0.2, "rotor": 2, "severity": 1.0}
+    assert set(s) >= {"status", "stop_time", "fault", "detection", "alarms", "tracking",
+                      "spin_rate", "wall_time", "steps", "real_time_factor", "scenario",
+                      "engine"}
+    assert set(s["tracking"]) == {"rms", "max", "final", "max_after_fault"}
+    assert s["tracking"]["rms"] is not None and s["tracking"]["max_after_fault"] is not None
+    assert s["spin_rate"]["final"] is not None
+    if s["detection"] is not None:
+        assert s["detection"]["delay"] >= 0.0 and s["detection"]["rotor"] in (1, 2, 3, 4)
+    files = {p.name for p in out.iterdir()}
+    assert {"results.csv", "summary.json", "flight_path.png", "fault_flags.png",
+            "residuals.png", "fault_estimates.png", "thrust_yaw.png"} <= files
+    header = (out / "results.csv").read_text().splitlines()[0].split(",")
+    for name in ("controller.thrust_cmd[1]", "detector.fault", "detector.residual[12]",
+                 "plant.omega[3]", "trajectory.pos_ref[1]"):
+        assert name in header
