@@ -20,8 +20,8 @@ def test_short_rotor_loss_on_the_default_system(tmp_path):
         "events": [{"time": 0.2, "variable": "alpha[2]", "value": 1.0}]}))
     out = tmp_path / "out"
     s = run_scenario(path, out=out, quiet=True)
-    assert s["status"] in ("completed", "crashed")
-    assert s["steps"] == 500 or s["status"] == "crashed"
+    assert s["status"] == "completed" and s["steps"] == 500
+    assert s["detection"]["rotor"] == 2 and s["detection"]["delay"] <= 0.05
     assert s["fault"] == {"onset": 0.2, "rotor": 2, "severity": 1.0}
     assert set(s) >= {"status", "stop_time", "fault", "detection", "alarms", "tracking",
                       "spin_rate", "wall_time", "steps", "real_time_factor", "scenario",
@@ -38,3 +38,17 @@ def test_short_rotor_loss_on_the_default_system(tmp_path):
     for name in ("controller.thrust_cmd[1]", "detector.fault", "detector.residual[12]",
                  "plant.omega[3]", "trajectory.pos_ref[1]"):
         assert name in header
+
+
+def test_same_inputs_give_bit_identical_results(tmp_path):
+    path = tmp_path / "short.json"
+    path.write_text(json.dumps({
+        "end": 0.4, "stepSize": 0.001, "seed": 7,
+        "parameters": {"wind.turbulence_force": 0.3},
+        "events": [{"time": 0.1, "model": "plant", "variable": "alpha[3]", "action": "override",
+                    "value": 1.0}]}))
+    runs = []
+    for i in range(2):
+        run_scenario(path, out=tmp_path / f"out{i}", quiet=True, plots=False)
+        runs.append((tmp_path / f"out{i}" / "results.csv").read_bytes())
+    assert runs[0] == runs[1]
