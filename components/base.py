@@ -161,9 +161,11 @@ def _split(fmi_name: str) -> tuple[str, tuple[int, ...]]:
 
 
 def with_values(params: Any, values: dict[str, Any]) -> Any:
-    """A copy of ``params`` with the given FMI-named values replaced, then validated.
+    """A copy of ``params`` with the given FMI-named values replaced and converted to the field's
+    type; ranges are checked when a component is built from it (:func:`check_ranges`).
 
-    Raises ``KeyError`` for an unknown name and :class:`ParameterError` for a bad value.
+    Raises ``KeyError`` for an unknown name and :class:`ParameterError` for a value of the wrong
+    type.
     """
     fields = {f.name: f for f in dataclasses.fields(params)}
     changes: dict[str, Any] = {}
@@ -215,8 +217,9 @@ def _coerce(name: str, value: Any, kind: str) -> Any:
 
 def check_ranges(params: Any, component: str = "") -> None:
     """Validate every value against its field's range; raise :class:`ParameterError`."""
+    metas = param_meta(params)
     for name, value in param_values(params).items():
-        meta = param_meta(params)[name]
+        meta = metas[name]
         lo, hi, lo_open = meta.get("lo"), meta.get("hi"), meta.get("lo_open")
         if isinstance(value, float) and not math.isfinite(value):
             raise ParameterError(name, value, "a finite number", component)

@@ -1,7 +1,8 @@
 """The ``quadfdi`` command.
 
     quadfdi run SCENARIO [--engine inprocess|cosim] [--out DIR] [--quiet]
-                         [--method jacobi|gauss-seidel] [--output-interval N] [--no-plots]
+                         [--method jacobi|gauss-seidel] [--order A,B,...]
+                         [--output-interval N] [--no-plots]
     quadfdi check SCENARIO [SCENARIO ...]
 
 Exit codes: 0 the run completed (or every file checked out); 1 the run failed (a component raised
@@ -41,6 +42,9 @@ def _run_parser(sub) -> None:
     p.add_argument("--quiet", action="store_true", help="do not print the summary")
     p.add_argument("--method", choices=(JACOBI, GAUSS_SEIDEL), default=JACOBI,
                    help="master algorithm (default: %(default)s)")
+    p.add_argument("--order", default=None, metavar="A,B,...",
+                   help="gauss-seidel: the components in stepping order, comma-separated "
+                   "(default: the SSD's order)")
     p.add_argument("--output-interval", type=int, default=1, metavar="N",
                    help="record every N-th step in results.csv and the plots (default: 1)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
@@ -55,7 +59,8 @@ def _run(args: argparse.Namespace) -> int:
         return EXIT_INPUT
     summary = run_scenario(args.scenario, engine=args.engine, out=out, quiet=args.quiet,
                            method=args.method, output_interval=args.output_interval,
-                           plots=not args.no_plots)
+                           plots=not args.no_plots,
+                           order=args.order.split(",") if args.order else None)
     return _STATUS_EXIT.get(summary["status"], EXIT_FAILED)
 
 

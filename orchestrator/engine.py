@@ -11,9 +11,9 @@ import math
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
-from .errors import InputFileError, NotAvailableError
+from .errors import InputFileError, NotAvailableError, QuadfdiError
 from .master import JACOBI, Master, RunResult
-from .observers import (Recorder, Summary, VehicleLost, fault_intervals, fault_of, gust_interval,
+from .observers import (Recorder, Summary, VehicleLost, fault_intervals, fault_of, gust_intervals,
                         write_csv, write_summary)
 from .scenario import Scenario, load_scenario
 from .ssd import check_connectors
@@ -35,7 +35,10 @@ def build_master(scenario: Scenario, method: str = JACOBI,
                              m.in_ssd, f"{m.aspect}: the component class has {m.in_class!r}")
     slaves = [InProcessSlave(e.name, scenario.classes[e.name], scenario.parameters.get(e.name))
               for e in system.elements]
-    return Master(slaves, system.connections, scenario.step_size, method=method, order=order)
+    try:
+        return Master(slaves, system.connections, scenario.step_size, method=method, order=order)
+    except ValueError as e:  # a bad method or order: the caller's choice, not a bug
+        raise QuadfdiError(str(e)) from None
 
 
 def run_scenario(path: str | Path, engine: str = "inprocess", out: str | Path | None = None,
@@ -91,7 +94,8 @@ def run_scenario(path: str | Path, engine: str = "inprocess", out: str | Path | 
 
             written = write_plots(recorder, out, waypoints=waypoints,
                                   faults=fault_intervals(scenario.events, result.stop_time),
-                                  gust=gust_interval(scenario.params.get("wind")),
+                                  gusts=gust_intervals(scenario.params.get("wind"),
+                                                       scenario.events, result.stop_time),
                                   title=scenario.description or Path(path).stem)
             files += [p.name for p in written]
         report["files"] = files

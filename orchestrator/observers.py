@@ -20,7 +20,7 @@ from typing import Any, Iterable, Sequence
 from .master import Observer, RunInfo, RunResult
 
 __all__ = ["Recorder", "VehicleLost", "Summary", "write_csv", "write_summary", "fault_of",
-           "fault_intervals", "gust_interval", "STATE_OUTPUTS"]
+           "fault_intervals", "gust_intervals", "STATE_OUTPUTS"]
 
 #: the plant outputs that form the measured state (eq. 31): Euler angles, position, their rates
 STATE_OUTPUTS = tuple(f"{b}[{i}]" for b in ("eta", "pos", "eta_dot", "vel") for i in (1, 2, 3))
@@ -97,9 +97,10 @@ class Recorder(Observer):
 
     @property
     def times(self) -> list[float]:
-        """Recorded times, s (start + k dt)."""
+        """Recorded times, s (start + k dt, rounded to 1e-9 s)."""
         t0, dt = self.info.start_time, self.info.step_size
-        return [t0 + k * dt for k in self._ks[:self._n]]
+        # k dt carries binary round-off (3.0220000000000002); 1e-9 s is far below any step
+        return [round(t0 + k * dt, 9) for k in self._ks[:self._n]]
 
     def column(self, name: str) -> list | None:
         """The recorded values of ``slave.output``, or None if it was not recorded."""
@@ -215,14 +216,27 @@ def fault_intervals(events: Iterable[Any], end: float,
     return sorted(out)
 
 
-def gust_interval(wind_params: Any) -> tuple[float, float] | None:
-    """``(start, end)``, s, of the wind gust, or None without one (zero duration or amplitude)."""
-    if wind_params is None:
-        return None
+def gust_intervals(wind_params: Any = None, events: Iterable[Any] = (), end: float = math.inf,
+                   plant: str = "plant") -> list[tuple[float, float]]:
+    """``(start, end)``, s, of each wind disturbance: the wind component's gust (non-zero
+    amplitude and duration) and every interval in which a scenario event overrides or biases
+    ``plant.wind_force[i]`` / ``plant.wind_moment[i]`` to a non-zero value, up to ``end``."""
+    out = []
     p = wind_params
-    if p.gust_duration <= 0.0 or not any(p.gust_force) and not any(p.gust_moment):
-        return None
-    return (p.gust_start, p.gust_start + p.gust_duration)
+    if p is not None and p.gust_duration > 0.0 and (any(p.gust_force) or any(p.gust_moment)):
+        out.append((p.gust_start, min(p.gust_start + p.gust_duration, end)))
+    since: dict[str, float] = {}
+    for ev in sorted(events, key=lambda e: (e.step, e.index)):
+        if ev.model != plant or not ev.variable.startswith(("wind_force[", "wind_moment[")):
+            continue
+        if ev.variable in since:
+            t0 = since.pop(ev.variable)
+            if ev.time > t0:
+                out.append((t0, ev.time))
+        if ev.action != "reset" and ev.value:
+            since[ev.variable] = ev.time
+    out.extend((t0, end) for t0 in since.values() if end > t0)
+    return sorted(set(out))
 
 
 class Summary(Observer):

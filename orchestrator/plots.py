@@ -75,11 +75,11 @@ def _figure(rows: int, height: float = 2.2, width: float = 8.0):
     return fig, list(axes)
 
 
-def _shade(ax, faults: Sequence[tuple], gust: tuple | None) -> None:
+def _shade(ax, faults: Sequence[tuple], gusts: Sequence[tuple]) -> None:
     for t0, t1, rotor, a in faults:
         ax.axvspan(t0, t1, color="red" if a >= _LOST else "gold", alpha=0.2, lw=0)
-    if gust is not None:
-        ax.axvspan(gust[0], gust[1], color="green", alpha=0.2, lw=0)
+    for t0, t1 in gusts:
+        ax.axvspan(t0, t1, color="green", alpha=0.2, lw=0)
 
 
 def _missing(ax, name: str) -> None:
@@ -90,14 +90,14 @@ def _missing(ax, name: str) -> None:
 def write_plots(rec: Recorder, out: str | Path, *,
                 waypoints: Sequence[tuple[float, float, float, float]] | None = None,
                 faults: Sequence[tuple[float, float, int, float]] = (),
-                gust: tuple[float, float] | None = None, title: str = "",
+                gusts: Sequence[tuple[float, float]] = (), title: str = "",
                 plant: str = "plant", trajectory: str = "trajectory",
                 detector: str = "detector") -> list[Path]:
     """Write the plots into folder ``out``; returns the files written.
 
     ``waypoints`` are ``(t, x, y, z)`` (:func:`quadfdi.components.trajectory.waypoints`),
-    ``faults`` ``(t_start, t_end, rotor, alpha)`` (:func:`.observers.fault_intervals`), ``gust``
-    ``(t_start, t_end)`` (:func:`.observers.gust_interval`).
+    ``faults`` ``(t_start, t_end, rotor, alpha)`` (:func:`.observers.fault_intervals`), ``gusts``
+    ``(t_start, t_end)`` (:func:`.observers.gust_intervals`).
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -144,7 +144,7 @@ def write_plots(rec: Recorder, out: str | Path, *,
         top.set_title("top view", fontsize=9)
         alt.set_xlabel("time, s")
         alt.set_ylabel("altitude -z, m")
-        _shade(alt, faults, gust)
+        _shade(alt, faults, gusts)
         alt.legend(fontsize=8)
         alt.set_title("altitude", fontsize=9)
         save(fig, "flight_path.png")
@@ -154,7 +154,7 @@ def write_plots(rec: Recorder, out: str | Path, *,
     if any(v is not None for _, v in flags):
         fig, axes = _figure(3, 1.4)
         for ax, (n, v) in zip(axes, flags):
-            _shade(ax, faults, gust)
+            _shade(ax, faults, gusts)
             if v is None:
                 _missing(ax, f"{detector}.{n}")
             else:
@@ -171,7 +171,7 @@ def write_plots(rec: Recorder, out: str | Path, *,
     if any(r[0] is not None for r in res.values()):
         fig, axes = _figure(len(res), 1.5)
         for ax, (k, (r, up, lo)) in zip(axes, res.items()):
-            _shade(ax, faults, gust)
+            _shade(ax, faults, gusts)
             if r is None:
                 _missing(ax, f"residual of {k}")
             else:
@@ -190,7 +190,7 @@ def write_plots(rec: Recorder, out: str | Path, *,
     if any(v is not None for e in est for v in e):
         fig, axes = _figure(2, 2.0)
         for ax, b, e in zip(axes, ("alpha_hat", "alpha_hat_ma"), est):
-            _shade(ax, faults, gust)
+            _shade(ax, faults, gusts)
             if all(v is None for v in e):
                 _missing(ax, f"{detector}.{b}")
             for i, v in enumerate(e, start=1):
@@ -209,8 +209,8 @@ def write_plots(rec: Recorder, out: str | Path, *,
         yaw, yaw_name = col(f"{plant}.eta_dot[3]"), "psi_dot"
     if any(v is not None for v in thrust) or yaw is not None:
         fig, axes = _figure(2, 2.0)
-        _shade(axes[0], faults, gust)
-        _shade(axes[1], faults, gust)
+        _shade(axes[0], faults, gusts)
+        _shade(axes[1], faults, gusts)
         if all(v is None for v in thrust):
             _missing(axes[0], f"{plant}.thrust")
         for i, v in enumerate(thrust, start=1):

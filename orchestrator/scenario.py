@@ -39,7 +39,6 @@ the value and what is allowed.
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 from dataclasses import dataclass, field

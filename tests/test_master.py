@@ -173,3 +173,31 @@ def test_recorder_interval_keeps_the_last_step(tmp_path):
     assert rec.times == [0.0, 4 * 0.1, 8 * 0.1, 10 * 0.1]
     assert rec.column("counter.c") == [0.0, 4.0, 8.0, 10.0]
     assert rec.column("relay.y") is None
+
+
+def test_ssd_connector_that_disagrees_with_its_class_is_refused(tmp_path):
+    from quadfdi.components.base import Var
+    from quadfdi.orchestrator.errors import InputFileError
+
+    class IntRelay(REGISTRY["relay"]):
+        INPUTS = (Var("x", "", "", "Integer"),)
+
+    sc = load_scenario(write_scenario(tmp_path), dict(REGISTRY, relay=IntRelay))
+    with pytest.raises(InputFileError) as e:
+        build_master(sc)
+    assert e.value.field == "Component[relay].Connector[x]"
+    assert e.value.value == "Real" and "Integer" in e.value.allowed
+    assert e.value.file.endswith("SystemStructure.ssd")
+
+
+def test_cli_gauss_seidel_order(tmp_path, capsys):
+    from mocks import OPEN_LOOP
+    from quadfdi.orchestrator.cli import main
+
+    path = write_scenario(tmp_path, system=str(OPEN_LOOP), end=0.05, stepSize=0.001)
+    assert main(["run", str(path), "--method", "gauss-seidel", "--order", "wind,trajectory,plant",
+                 "--quiet", "--no-plots", "--out", str(tmp_path / "gs")]) == 0
+    assert main(["run", str(path), "--method", "gauss-seidel", "--order", "plant,wind",
+                 "--quiet", "--out", str(tmp_path / "bad")]) == 2
+    err = capsys.readouterr().err
+    assert "every slave once" in err and len(err.strip().splitlines()) == 1

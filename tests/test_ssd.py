@@ -69,8 +69,6 @@ def test_open_loop_ssd_agrees_with_classes():
 
 
 def test_check_connectors_reports_drift():
-    from dataclasses import dataclass
-
     from quadfdi.components.base import Component, Var
 
     class Drifted(Component):
@@ -126,13 +124,16 @@ def test_external_dtd_is_refused(tmp_path):
     ('name="x" kind="input"><ssc:Real unit="1"/></ssd:Connector>\n          <ssd:Connector name="z"',
      'name="x" kind="input"><ssc:Integer/></ssd:Connector>\n          <ssd:Connector name="z"',
      "Connection", "relay.y (Real) -> log.x (Integer)"),
+    ('name="x" kind="input"><ssc:Real unit="1"/></ssd:Connector>\n          <ssd:Connector name="z"',
+     'name="x" kind="input"><ssc:Real unit="s"/></ssd:Connector>\n          <ssd:Connector name="z"',
+     "Connection", "relay.y [1] -> log.x [s]"),
     ('baseStepSize="0.1"', 'baseStepSize="-1"', "baseStepSize", "-1"),
     ('<ssd:Connection startElement="relay" startConnector="y" endElement="log" endConnector="x"/>',
      '<ssd:Connection startElement="relay" startConnector="y" endElement="log" endConnector="x"/>'
      '<ssd:Connection startElement="counter" startConnector="c" endElement="log" endConnector="x"/>',
      "endConnector", "log.x"),
 ], ids=["unknown-connector", "input-to-output", "unknown-element", "undeclared-unit", "bad-kind",
-        "type-mismatch", "negative-step", "input-fed-twice"])
+        "type-mismatch", "unit-mismatch", "negative-step", "input-fed-twice"])
 def test_bad_ssd_names_file_field_and_value(tmp_path, old, new, field, value):
     text = _mock_text()
     assert old in text

@@ -1,0 +1,114 @@
+"""Observers: the summary's figures (detection, alarms, tracking, spin), the stop condition,
+the fault and gust intervals read from a scenario, and the CSV format."""
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import pytest
+
+from quadfdi.orchestrator.master import RunInfo, RunResult
+from quadfdi.orchestrator.observers import (Recorder, Summary, VehicleLost, fault_intervals,
+                                            fault_of, gust_intervals, write_csv)
+
+PLANT = ("eta[1]", "eta[2]", "eta[3]", "pos[1]", "pos[2]", "pos[3]", "eta_dot[1]", "eta_dot[2]",
+         "eta_dot[3]", "vel[1]", "vel[2]", "vel[3]", "omega[3]")
+INFO = RunInfo(("plant", "trajectory", "detector"),
+               (PLANT, ("pos_ref[1]", "pos_ref[2]", "pos_ref[3]"), ("fault", "rotor")),
+               (("Real",) * 13, ("Real",) * 3, ("Integer",) * 2), 0.001, 0.0, 100)
+
+
+def _outputs(k: int) -> list[list]:
+    plant = [0.0] * 13
+    plant[3] = 0.001 * k  # x drifts 1 mm per step from the reference at 0
+    plant[5] = -2.0
+    plant[12] = -0.5 * k  # yaw rate
+    fault, rotor = 0, 0
+    if 5 <= k < 8:
+        fault = 1  # a false alarm before the fault
+    if k >= 30:
+        fault, rotor = 1, (0 if k < 35 else 2)
+    return [plant, [0.0, 0.0, -2.0], [fault, rotor]]
+
+
+def _ev(time, variable, value, action="override", model="plant", index=0):
+    return SimpleNamespace(time=time, step=round(time / 0.001), index=index, model=model,
+                           variable=variable, action=action, value=value)
+
+
+def test_summary_detection_alarms_tracking_spin():
+    s = Summary({"onset": 0.03, "rotor": 2, "severity": 1.0}, (0.0, 0.0, -2.0))
+    s.start(INFO)
+    for k in range(101):
+        s.observe(k, k * 0.001, _outputs(k))
+    s.finish(RunResult("completed", 100, 0.1))
+    r = s.result
+    assert r["detection"] == {"time": 0.035, "delay": 0.005, "rotor": 2}
+    assert r["alarms"] == [[0.005, 0.008], [0.03, None]]
+    err = [0.001 * k for k in range(101)]
+    assert r["tracking"]["rms"] == pytest.approx(math.sqrt(sum(e * e for e in err) / 101))
+    assert r["tracking"]["max"] == pytest.approx(0.1)
+    assert r["tracking"]["final"] == pytest.approx(0.1)
+    assert r["tracking"]["max_after_fault"] == pytest.approx(0.1)
+    assert r["spin_rate"]["final"] == -50.0
+    assert r["spin_rate"]["mean_last_2s"] == pytest.approx(-25.0)  # the whole 0.1 s run
+    assert (r["status"], r["stop_time"], r["steps"]) == ("completed", 0.1, 100)
+
+
+def test_summary_without_detector_or_fault():
+    info = RunInfo(("plant",), (PLANT,), (("Real",) * 13,), 0.001, 0.0, 10)
+    s = Summary(None, None)
+    s.start(info)
+    for k in range(11):
+        s.observe(k, k * 0.001, _outputs(k)[:1])
+    s.finish(RunResult("crashed", 10, 0.01, reason="below ground"))
+    r = s.result
+    assert r["status"] == "crashed" and r["reason"] == "below ground"
+    assert r["fault"] is None and r["detection"] is None and r["alarms"] == []
+    assert r["tracking"] == {"rms": None, "max": None, "final": None, "max_after_fault": None}
+
+
+@pytest.mark.parametrize("change,reason", [
+    ({0: 2.0}, "tilt"), ({0: 1.2, 1: 1.2}, None), ({5: 0.01}, "below ground"), ({9: math.nan}, "non-finite"),
+    ({}, None), ({0: 1.2}, None)])
+def test_vehicle_lost(change, reason):
+    v = VehicleLost()
+    v.start(INFO)
+    outs = _outputs(0)
+    for j, x in change.items():
+        outs[0][j] = x
+    got = v.observe(1, 0.001, outs)
+    assert (got is None) if reason is None else (reason in got)
+
+
+def test_fault_and_gust_intervals_from_events():
+    events = [_ev(3.0, "alpha[2]", 0.6, index=0), _ev(5.0, "alpha[2]", 1.0, index=1),
+              _ev(8.0, "alpha[2]", None, action="reset", index=2),
+              _ev(1.0, "wind_force[1]", 2.0, index=3),
+              _ev(2.0, "wind_force[1]", None, action="reset", index=4),
+              _ev(1.0, "thrust_cmd[1]", 1.0, index=5)]
+    assert fault_of(events) == {"onset": 3.0, "rotor": 2, "severity": 0.6}
+    assert fault_of(events[3:]) is None
+    assert fault_intervals(events, 20.0) == [(3.0, 5.0, 2, 0.6), (5.0, 8.0, 2, 1.0)]
+    assert fault_intervals([_ev(3.0, "alpha[4]", 1.0)], 20.0) == [(3.0, 20.0, 4, 1.0)]
+    wind = SimpleNamespace(gust_start=10.0, gust_duration=1.5, gust_force=(0, 3.0, 0),
+                           gust_moment=(0, 0, 0))
+    assert gust_intervals(wind, events, 20.0) == [(1.0, 2.0), (10.0, 11.5)]
+    calm = SimpleNamespace(gust_start=10.0, gust_duration=1.5, gust_force=(0, 0, 0),
+                           gust_moment=(0, 0, 0))
+    assert gust_intervals(calm) == []
+
+
+def test_csv_has_time_then_columns_and_integers(tmp_path):
+    rec = Recorder(["plant.pos[1]", "detector.fault"], output_interval=10)
+    rec.start(INFO)
+    for k in range(101):
+        rec.observe(k, k * 0.001, _outputs(k))
+    rec.finish(RunResult("completed", 100, 0.1))
+    lines = write_csv(rec, tmp_path / "r.csv").read_text().splitlines()
+    assert lines[0] == "time,plant.pos[1],detector.fault"
+    assert lines[1] == "0.0,0.0,0"
+    assert lines[4] == "0.03,0.03,1"
+    assert len(lines) == 1 + 11
+    with pytest.raises(KeyError, match="plant.nope"):
+        Recorder(["plant.nope"]).start(INFO)
