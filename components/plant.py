@@ -117,7 +117,10 @@ class Plant(Component):
         super().__init__(params)
         p = self.params
         self._m = p.mass
+        self._inv_m = 1.0 / p.mass
         self._J = p.inertia
+        self._lag = p.tau_up > 0.0 or p.tau_down > 0.0
+        self._ip_kf = p.I_rotor / math.sqrt(p.k_f)
         self.x = [0.0] * 12
         self.f = [0.0] * 4
         self.reset()
@@ -128,82 +131,110 @@ class Plant(Component):
         self.f = [p.hover_thrust] * 4  # the motors start spinning at hover thrust
         self.update_outputs()
 
-    def _deriv(self, s, fcmd, alpha, wf, wm):
-        """d/dt of the 16 states: 12 of eq. (31) then the 4 motor thrusts."""
+    def _deriv(self, s, fe, h_rotor, wf, wm):
+        """d/dt of the 12 states of eq. (31) for delivered thrusts ``fe`` (N) and the rotors'
+        net spin momentum ``h_rotor`` (kg m^2/s).
+
+        Written out in floats with every sine and cosine taken once (the same terms as
+        ``rigidbody.body_rates``, ``gyro``, ``hdot_omega``, ``h_times`` and ``body_z_axis``; a
+        test checks the two forms agree).
+        """
         p = self.params
         phi, theta, psi = s[0], s[1], s[2]
         phid, thetad, psid = s[6], s[7], s[8]
         vx, vy, vz = s[9], s[10], s[11]
-        m = self._m
         jx, jy, jz = self._J
-        fmax = p.f_max
-        # motor lag; the motor state stays inside [0, f_max] because its target does
-        df = [0.0, 0.0, 0.0, 0.0]
-        fe = [0.0, 0.0, 0.0, 0.0]
-        h_rotor = 0.0
-        for i in range(4):
-            fi = s[12 + i]
-            if fi < 0.0:
-                fi = 0.0
-            elif fi > fmax:
-                fi = fmax
-            c = fcmd[i]
-            if p.tau_up > 0.0 or p.tau_down > 0.0:
-                tau = p.tau_up if c > fi else p.tau_down
-                df[i] = (c - fi) / tau if tau > 0.0 else 0.0
-            eff = 1.0 - alpha[i]
-            fe[i] = eff * fi
-            # spinning mass of the remaining blade, sign from the yaw reaction (eq. 4)
-            h_rotor -= YAW_SIGN[i] * eff * p.I_rotor * math.sqrt(fi / p.k_f)
         f1, f2, f3, f4 = fe
-        tx = (f2 + f3 - f1 - f4) * p.l_w
-        ty = (f1 + f2 - f3 - f4) * p.l_l
-        tz = (f2 - f1 + f4 - f3) * p.mu
+        sp, cp = math.sin(phi), math.cos(phi)
+        st, ct = math.sin(theta), math.cos(theta)
+        ss, cs = math.sin(psi), math.cos(psi)
+        tt = st / ct
+        # body rates, omega = H^-1 eta_dot (eq. 5)
+        pr = phid - st * psid
+        qr = cp * thetad + sp * ct * psid
+        rr = -sp * thetad + cp * ct * psid
+        # eq. (3) with tau_eta of eq. (4), P of eq. (4) and f_eta = D_eta + d_eta (body rates)
+        wdx = ((f2 + f3 - f1 - f4) * p.l_w - qr * rr * (jz - jy) - qr * h_rotor
+               - p.drag_p * pr + wm[0]) / jx
+        wdy = ((f1 + f2 - f3 - f4) * p.l_l - pr * rr * (jx - jz) + pr * h_rotor
+               - p.drag_q * qr + wm[1]) / jy
+        wdz = ((f2 - f1 + f4 - f3) * p.mu - pr * qr * (jy - jx) - p.drag_r * rr + wm[2]) / jz
+        # eq. (6): eta_ddot = H_dot omega + H omega_dot
+        sb = sp * wdy + cp * wdz
+        thrust = (f1 + f2 + f3 + f4) * self._inv_m  # u = -thrust, eq. (1)
+        inv_m = self._inv_m
+        return [phid, thetad, psid, vx, vy, vz,
+                phid * thetad * tt + thetad * psid / ct + wdx + sb * tt,
+                -phid * psid * ct + cp * wdy - sp * wdz,
+                phid * thetad / ct + thetad * psid * tt + sb / ct,
+                -thrust * (cs * st * cp + ss * sp) + (wf[0] - p.drag_x * vx) * inv_m,
+                -thrust * (ss * st * cp - cs * sp) + (wf[1] - p.drag_y * vy) * inv_m,
+                -thrust * (ct * cp) + (wf[2] - p.drag_z * vz) * inv_m + p.g]
+
+    def _deriv_reference(self, s, fe, h_rotor, wf, wm):
+        """The same derivative through the shared helpers of ``rigidbody`` (tests only)."""
+        p = self.params
+        phi, theta, psi = s[0], s[1], s[2]
+        phid, thetad, psid = s[6], s[7], s[8]
+        jx, jy, jz = self._J
+        tx, ty, tz = ((fe[1] + fe[2] - fe[0] - fe[3]) * p.l_w, (fe[0] + fe[1] - fe[2] - fe[3]) * p.l_l,
+                      (fe[1] - fe[0] + fe[3] - fe[2]) * p.mu)
         pr, qr, rr = body_rates(phi, theta, phid, thetad, psid)
         px, py, pz = gyro(pr, qr, rr, jx, jy, jz, h_rotor)
-        # eq. (3) with f_eta = D_eta + d_eta; damping acts on body rates (see docs/design.md)
-        wdx = (tx - px - p.drag_p * pr + wm[0]) / jx
-        wdy = (ty - py - p.drag_q * qr + wm[1]) / jy
-        wdz = (tz - pz - p.drag_r * rr + wm[2]) / jz
-        a1, a2, a3 = hdot_omega(phi, theta, phid, thetad, psid)
-        b1, b2, b3 = h_times(phi, theta, wdx, wdy, wdz)
-        zx, zy, zz = body_z_axis(phi, theta, psi)
-        thrust = f1 + f2 + f3 + f4  # u = -thrust, eq. (1)
-        return [phid, thetad, psid, vx, vy, vz,
-                a1 + b1, a2 + b2, a3 + b3,
-                (-thrust * zx - p.drag_x * vx + wf[0]) / m,
-                (-thrust * zy - p.drag_y * vy + wf[1]) / m,
-                (-thrust * zz - p.drag_z * vz + wf[2]) / m + p.g,
-                *df]
+        w = ((tx - px - p.drag_p * pr + wm[0]) / jx, (ty - py - p.drag_q * qr + wm[1]) / jy,
+             (tz - pz - p.drag_r * rr + wm[2]) / jz)
+        a = hdot_omega(phi, theta, phid, thetad, psid)
+        b = h_times(phi, theta, *w)
+        z = body_z_axis(phi, theta, psi)
+        m, thrust = self._m, sum(fe)
+        return [phid, thetad, psid, s[9], s[10], s[11], a[0] + b[0], a[1] + b[1], a[2] + b[2],
+                (-thrust * z[0] - p.drag_x * s[9] + wf[0]) / m,
+                (-thrust * z[1] - p.drag_y * s[10] + wf[1]) / m,
+                (-thrust * z[2] - p.drag_z * s[11] + wf[2]) / m + p.g]
+
+    def _stage(self, f0, fcmd, kexp, eff):
+        """Motor thrusts at a stage time (exact first-order lag), delivered thrusts, momentum."""
+        fe = [0.0, 0.0, 0.0, 0.0]
+        h = 0.0
+        ip_kf = self._ip_kf
+        for i in range(4):
+            fi = fcmd[i] + (f0[i] - fcmd[i]) * kexp[i]
+            fe[i] = eff[i] * fi
+            h -= YAW_SIGN[i] * eff[i] * ip_kf * math.sqrt(fi)
+        return fe, h
 
     def step(self, t: float, dt: float) -> None:
+        """RK4 on eq. (31); the motors' first-order lag is solved exactly at each stage time
+        (the command is held over the step, so the thrust approaches it monotonically)."""
         p = self.params
         u = self.u
         fmax = p.f_max
         fcmd = [min(max(c, 0.0), fmax) for c in u[0:4]]
-        alpha = [min(max(a, 0.0), 1.0) for a in u[4:8]]
+        eff = [1.0 - min(max(a, 0.0), 1.0) for a in u[4:8]]
         wf = u[8:11]
         wm = u[11:14]
-        lag = p.tau_up > 0.0 or p.tau_down > 0.0
-        if not lag:
-            self.f = fcmd
-        s = self.x + self.f
+        s = self.x
+        f = self.f if self._lag else fcmd
         h = dt / p.n_substeps
         deriv = self._deriv
+        hh, h6 = 0.5 * h, h / 6.0
         for _ in range(p.n_substeps):
-            k1 = deriv(s, fcmd, alpha, wf, wm)
-            s2 = [a + 0.5 * h * b for a, b in zip(s, k1)]
-            k2 = deriv(s2, fcmd, alpha, wf, wm)
-            s3 = [a + 0.5 * h * b for a, b in zip(s, k2)]
-            k3 = deriv(s3, fcmd, alpha, wf, wm)
-            s4 = [a + h * b for a, b in zip(s, k3)]
-            k4 = deriv(s4, fcmd, alpha, wf, wm)
-            s = [a + h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+            taus = [(p.tau_up if c > fi else p.tau_down) if self._lag else 0.0
+                    for c, fi in zip(fcmd, f)]
+            k_half = [math.exp(-hh / tau) if tau > 0.0 else 0.0 for tau in taus]
+            k_full = [k * k for k in k_half]
+            fe0, h0 = self._stage(f, fcmd, (1.0, 1.0, 1.0, 1.0), eff)
+            fe1, h1 = self._stage(f, fcmd, k_half, eff)
+            fe2, h2 = self._stage(f, fcmd, k_full, eff)
+            k1 = deriv(s, fe0, h0, wf, wm)
+            k2 = deriv([a + hh * b for a, b in zip(s, k1)], fe1, h1, wf, wm)
+            k3 = deriv([a + hh * b for a, b in zip(s, k2)], fe1, h1, wf, wm)
+            k4 = deriv([a + h * b for a, b in zip(s, k3)], fe2, h2, wf, wm)
+            s = [a + h6 * (b1 + 2.0 * (b2 + b3) + b4)
                  for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
-        self.x = s[:12]
-        if lag:
-            # a first-order lag never overshoots its target: clip RK4's round-off at the limits
-            self.f = [min(max(fi, 0.0), fmax) for fi in s[12:]]
+            f = [c + (fi - c) * k for c, fi, k in zip(fcmd, f, k_full)]
+        self.x = s
+        self.f = [min(max(fi, 0.0), fmax) for fi in f]
         self.update_outputs()
 
     def update_outputs(self) -> None:

@@ -147,3 +147,17 @@ def test_bad_parameters_are_refused(name, value):
     with pytest.raises(ParameterError) as err:
         Plant(dataclasses.replace(HUMMINGBIRD, **{name: value}))
     assert name in str(err.value)
+
+
+def test_inlined_derivative_matches_the_shared_helpers():
+    """The hot-loop derivative equals the one built from rigidbody's helpers."""
+    import random
+    rng = random.Random(3)
+    plant = Plant()
+    for _ in range(50):
+        s = ([rng.uniform(-0.8, 0.8) for _ in range(3)] + [rng.uniform(-5, 5) for _ in range(3)]
+             + [rng.uniform(-6, 6) for _ in range(6)])
+        args = ([rng.uniform(0, 6) for _ in range(4)], rng.uniform(-0.01, 0.01),
+                [rng.uniform(-2, 2) for _ in range(3)], [rng.uniform(-0.1, 0.1) for _ in range(3)])
+        assert plant._deriv(s, *args) == pytest.approx(plant._deriv_reference(s, *args),
+                                                       rel=1e-12, abs=1e-12)
