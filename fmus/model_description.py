@@ -1,0 +1,206 @@
+"""Post-build step: complete the modelDescription.xml that pythonfmu 0.7 writes.
+
+pythonfmu writes no ``unit`` attributes, no ``UnitDefinitions``, no ``InitialUnknowns`` and
+16-digit start values (not always the double they came from). :func:`finish_fmu` rewrites the
+file inside the FMU with, per variable, the unit, exact start values (``repr``) and the allowed
+range (``min``/``max``), plus the unit definitions (SI base-unit exponents, :func:`base_units`),
+the default experiment and the model structure.
+"""
+from __future__ import annotations
+
+import re
+import shutil
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Any
+from xml.etree import ElementTree as ET
+
+__all__ = ["base_units", "finish_fmu", "UnitError", "DEFAULT_EXPERIMENT"]
+
+#: startTime, stopTime, stepSize written into every FMU, s
+DEFAULT_EXPERIMENT = (0.0, 20.0, 0.001)
+
+_BASE_ATTRS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+# unit symbol -> SI base-unit exponents (FMI 2.0 BaseUnit attributes)
+_SYMBOLS: dict[str, dict[str, int]] = {
+    "kg": {"kg": 1}, "m": {"m": 1}, "s": {"s": 1}, "A": {"A": 1}, "K": {"K": 1},
+    "mol": {"mol": 1}, "cd": {"cd": 1}, "rad": {"rad": 1},
+    "N": {"kg": 1, "m": 1, "s": -2}, "J": {"kg": 1, "m": 2, "s": -2},
+    "W": {"kg": 1, "m": 2, "s": -3}, "Pa": {"kg": 1, "m": -1, "s": -2}, "Hz": {"s": -1},
+    "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
+}
+_TOKEN = re.compile(r"\s*([A-Za-z]+|\d+|[().\/])")
+
+
+class UnitError(ValueError):
+    """A unit string this module cannot read; the message names it and what is allowed."""
+
+
+def base_units(unit: str) -> dict[str, int]:
+    """SI base-unit exponents of ``unit``, e.g. ``"N/(rad/s)2"`` -> ``{kg: 1, m: 1, rad: -2}``.
+
+    Grammar (Modelica's, with exponents also after parentheses): factors joined by ``.``, at most
+    one ``/`` followed by a single factor; a factor is a symbol, ``1`` or a parenthesized unit,
+    optionally followed by an integer exponent.
+    """
+    tokens = _tokens(unit)
+    pos, dims = _expression(unit, tokens, 0)
+    if pos != len(tokens):
+        raise UnitError(f"unit {unit!r}: unexpected {tokens[pos]!r}")
+    return {k: v for k, v in dims.items() if v}
+
+
+def _tokens(unit: str) -> list[str]:
+    out, pos = [], 0
+    text = unit.rstrip()
+    while pos < len(text):
+        m = _TOKEN.match(text, pos)
+        if not m:
+            raise UnitError(f"unit {unit!r}: cannot read {text[pos:]!r}")
+        out.append(m.group(1))
+        pos = m.end()
+    return out
+
+
+def _expression(unit, tokens, pos):
+    pos, dims = _product(unit, tokens, pos)
+    if pos < len(tokens) and tokens[pos] == "/":
+        pos, den = _factor(unit, tokens, pos + 1)
+        dims = _add(dims, den, -1)
+    return pos, dims
+
+
+def _product(unit, tokens, pos):
+    pos, dims = _factor(unit, tokens, pos)
+    while pos < len(tokens) and tokens[pos] == ".":
+        pos, more = _factor(unit, tokens, pos + 1)
+        dims = _add(dims, more, 1)
+    return pos, dims
+
+
+def _factor(unit, tokens, pos):
+    if pos >= len(tokens):
+        raise UnitError(f"unit {unit!r}: ends where a factor is expected")
+    tok = tokens[pos]
+    if tok == "(":
+        pos, dims = _expression(unit, tokens, pos + 1)
+        if pos >= len(tokens) or tokens[pos] != ")":
+            raise UnitError(f"unit {unit!r}: unbalanced parenthesis")
+        pos += 1
+    elif tok == "1":
+        return pos + 1, {}
+    elif tok in _SYMBOLS:
+        dims = dict(_SYMBOLS[tok])
+        pos += 1
+    else:
+        raise UnitError(f"unit {unit!r}: unknown symbol {tok!r}; known: "
+                        f"{', '.join(sorted(_SYMBOLS))} and 1")
+    if pos < len(tokens) and tokens[pos].isdigit():
+        dims = _add({}, dims, int(tokens[pos]))
+        pos += 1
+    return pos, dims
+
+
+def _add(a: dict, b: dict, k: int) -> dict:
+    out = dict(a)
+    for key, v in b.items():
+        out[key] = out.get(key, 0) + k * v
+    return out
+
+
+def _number(value: Any, kind: str) -> str:
+    if kind == "Integer":
+        return str(int(value))
+    return repr(float(value))
+
+
+def _rewrite(root: ET.Element, variables: dict[str, dict], description: str, guid: str) -> None:
+    root.set("guid", guid)
+    root.set("description", description)
+    cosim = root.find("CoSimulation")
+    for el in root.findall("UnitDefinitions") + root.findall("DefaultExperiment"):
+        root.remove(el)
+
+    units: set[str] = set()
+    outputs: list[int] = []
+    mv = root.find("ModelVariables")
+    for index, sv in enumerate(mv.findall("ScalarVariable"), start=1):
+        name = sv.get("name")
+        try:
+            meta = variables[name]
+        except KeyError:
+            raise ValueError(f"variable {name!r} of the model description has no metadata") \
+                from None
+        typed = sv[0]
+        kind = typed.tag
+        if meta.get("description"):
+            sv.set("description", meta["description"])
+        if kind == "Real" and meta.get("unit"):
+            base_units(meta["unit"])  # fails on a unit that cannot be written as SI
+            typed.set("unit", meta["unit"])
+            units.add(meta["unit"])
+        if "start" in meta and typed.get("start") is not None:
+            typed.set("start", _number(meta["start"], kind))
+        for attr in ("min", "max"):
+            if meta.get(attr) is not None:
+                typed.set(attr, _number(meta[attr], kind))
+        if sv.get("causality") == "output":
+            outputs.append(index)
+
+    after = list(root).index(cosim) + 1
+    if units:
+        ud = ET.Element("UnitDefinitions")
+        for u in sorted(units):
+            unit_el = ET.SubElement(ud, "Unit", name=u)
+            ET.SubElement(unit_el, "BaseUnit", {k: str(v) for k, v in sorted(
+                base_units(u).items(), key=lambda kv: _BASE_ATTRS.index(kv[0]))})
+        root.insert(after, ud)
+    start, stop, step = DEFAULT_EXPERIMENT
+    de = ET.Element("DefaultExperiment", startTime=repr(start), stopTime=repr(stop),
+                    stepSize=repr(step))
+    anchor = root.find("LogCategories")
+    if anchor is None:
+        anchor = root.find("UnitDefinitions") if units else cosim
+    root.insert(list(root).index(anchor) + 1, de)
+
+    ms = root.find("ModelStructure")
+    for child in list(ms):
+        ms.remove(child)
+    if outputs:
+        # outputs change only in fmi2DoStep: no direct feedthrough at communication points
+        out_el = ET.SubElement(ms, "Outputs")
+        for i in outputs:
+            ET.SubElement(out_el, "Unknown", index=str(i), dependencies="")
+        # initial="calculated": computed in Initialization Mode from all inputs and parameters
+        init_el = ET.SubElement(ms, "InitialUnknowns")
+        for i in outputs:
+            ET.SubElement(init_el, "Unknown", index=str(i))
+
+
+def finish_fmu(fmu: Path, variables: dict[str, dict], *, description: str, guid: str) -> None:
+    """Rewrite ``fmu``'s modelDescription.xml in place (see the module docstring).
+
+    ``variables`` maps every FMI variable name to ``{"unit", "min", "max", "start",
+    "description"}`` (None or absent where not applicable).
+    """
+    fmu = Path(fmu)
+    with zipfile.ZipFile(fmu) as zf:
+        root = ET.fromstring(zf.read("modelDescription.xml"))
+    _rewrite(root, variables, description, guid)
+    ET.indent(root, space="  ")
+    xml = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+    with tempfile.NamedTemporaryFile(dir=fmu.parent, suffix=".fmu", delete=False) as tmp:
+        tmp_path = Path(tmp.name)
+    try:
+        with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(tmp_path, "w",
+                                                          zipfile.ZIP_DEFLATED) as dst:
+            dst.writestr("modelDescription.xml", xml)
+            for info in src.infolist():
+                if info.filename != "modelDescription.xml":
+                    dst.writestr(info.filename, src.read(info.filename),
+                                 compress_type=zipfile.ZIP_DEFLATED)
+        shutil.copymode(fmu, tmp_path)
+        shutil.move(tmp_path, fmu)
+    finally:
+        tmp_path.unlink(missing_ok=True)
