@@ -3,7 +3,9 @@
 Run ``quadfdi design`` (or ``python -m quadfdi.components.design``) after changing the airframe or
 the poles: it linearizes the observer model at hover, places the poles of A_lin - L C with
 python-control (``control.place``), solves A_o^T Xi + Xi A_o = -Q (``control.lyap``), and writes
-the values into ``components/detector_gains.py``, so nothing at run time needs python-control.
+the values into ``components/detector_gains.py``, so nothing at run time needs python-control,
+and into the detector's SSP parameter set ``ssp/detector.ssv`` (the DetectorParams defaults with
+these L and Xi, written by :mod:`quadfdi.orchestrator.ssv`).
 
 The gain acts on the attitude and position errors only (its rate columns are zero): it is placed
 for the output matrix C_m = [I_6 0]. With C = I (eq. 32) the product L C equals L_m C_m, so the
@@ -17,7 +19,8 @@ from __future__ import annotations
 import warnings
 from pathlib import Path
 
-__all__ = ["DEFAULT_POLES", "linearize_hover", "design_gains", "write_gains_module"]
+__all__ = ["DEFAULT_POLES", "linearize_hover", "design_gains", "write_gains_module",
+           "write_detector_ssv"]
 
 #: observer poles, 1/s: six for the angle/position channels and six for the rate channels
 DEFAULT_POLES = (-80.0,) * 6 + (-120.0,) * 6
@@ -67,13 +70,16 @@ def _fmt(m) -> str:
     return "(\n" + "\n".join(rows) + "\n)"
 
 
-def write_gains_module(path: Path | None = None, poles=DEFAULT_POLES) -> Path:
-    """Write L, Xi and the poles into ``detector_gains.py``; returns the path."""
+def write_gains_module(path: Path | None = None, poles=DEFAULT_POLES,
+                       ssv_folder: Path | None = None) -> Path:
+    """Write L, Xi and the poles into ``detector_gains.py`` and the detector's parameter set
+    into ``ssv_folder`` (default: the project's ``ssp/``); returns the module's path."""
     import numpy as np
 
     gain, xi, _ = design_gains(None, poles)
     gain = np.where(np.abs(gain) < 1e-9, 0.0, gain)
     xi = np.where(np.abs(xi) < 1e-12, 0.0, xi)
+    write_detector_ssv(gain, xi, ssv_folder)
     path = path or Path(__file__).with_name("detector_gains.py")
     text = (
         '"""Observer gain L and Lyapunov matrix Xi of the fault detector.\n\n'
@@ -85,6 +91,20 @@ def write_gains_module(path: Path | None = None, poles=DEFAULT_POLES) -> Path:
     )
     path.write_text(text)
     return path
+
+
+def write_detector_ssv(gain, xi, folder: Path | None = None) -> Path:
+    """Write ``detector.ssv`` into ``folder`` (default: the project's ``ssp/``): the
+    DetectorParams defaults with the gain L and Lyapunov matrix Xi given (12 x 12 each), the
+    values exactly as ``detector_gains.py`` holds them; returns the path."""
+    from ..orchestrator.ssv import DEFAULT_DIR, write_parameter_set
+    from .base import with_values
+    from .detector import DEFAULT_DETECTOR
+
+    params = with_values(DEFAULT_DETECTOR, {
+        "L": tuple(tuple(float(v) for v in row) for row in gain),
+        "Xi": tuple(tuple(float(v) for v in row) for row in xi)})
+    return write_parameter_set("detector", params, folder or DEFAULT_DIR)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -26,6 +26,9 @@ Keys (all optional except as noted):
                  earlier modifier, as in libcosim. Event times count from t = 0.
 ``parameters``   ``{"component.name": value}`` set before initialization (``name`` as in the
                  component's Params, vectors as ``name[i]`` or a list for the whole vector).
+                 They apply after the SSD's parameter bindings (``.ssv`` files), so the
+                 scenario wins; the bound values are checked against the component's Params
+                 (name, type, unit, range) and a bad one names its .ssv file.
 ``seed``         integer >= 0 given to every component with a ``seed`` parameter unless
                  ``parameters`` sets it.
 ``system``       path of the system (a folder holding SystemStructure.ssd, an .ssd or an .ssp),
@@ -80,9 +83,11 @@ class Event:
 class Scenario:
     """A checked scenario bound to its system.
 
-    ``params`` holds each component's Params with the scenario's parameters and seed applied;
-    ``parameters`` the same values as ``{model: {fmi_name: value}}`` (what an FMU slave would be
-    given); ``classes`` the component class of each element.
+    ``params`` holds each component's Params: the defaults, then the SSD's parameter bindings,
+    then the scenario's parameters and seed. ``bound`` holds the checked values of the bindings
+    and ``parameters`` the scenario's, each as ``{model: {fmi_name: value}}``: an FMU slave is
+    given ``bound`` as start values, then ``parameters``. ``classes`` the component class of
+    each element.
     """
 
     file: Path
@@ -97,6 +102,7 @@ class Scenario:
     system_path: Path
     system: SystemStructure
     classes: dict = field(default_factory=dict)
+    bound: dict = field(default_factory=dict)
 
 
 def _is_number(v: Any) -> bool:
@@ -186,10 +192,11 @@ def load_scenario(path: str | Path,
     seed = data.get("seed")
     if seed is not None and (not isinstance(seed, int) or isinstance(seed, bool) or seed < 0):
         raise InputFileError(file, "seed", seed, "an integer >= 0")
-    parameters, params = _parameters(file, data, classes, seed)
+    parameters, params, bound = _parameters(file, data, system, classes, seed)
     return Scenario(file=file, description=description, end=float(end), step_size=float(step),
                     n_steps=n_steps, events=tuple(events), parameters=parameters, params=params,
-                    seed=seed, system_path=system_path, system=system, classes=classes)
+                    seed=seed, system_path=system_path, system=system, classes=classes,
+                    bound=bound)
 
 
 def _system_path(file: Path, data: dict) -> Path:
@@ -210,15 +217,18 @@ def _system_path(file: Path, data: dict) -> Path:
 
 def _classes(file: Path, system: SystemStructure, registry) -> dict[str, type]:
     if registry is None:
-        from ..components import component_class as registry
+        from ..components import REGISTRY as registry
     lookup = registry.__getitem__ if isinstance(registry, Mapping) else registry
     out: dict[str, type] = {}
     for el in system.elements:
         try:
             out[el.name] = lookup(el.stem)
         except KeyError:
+            known = ", ".join(registry) if isinstance(registry, Mapping) else ""
             raise InputFileError(system.file, f"Component[{el.name}].source", el.source,
-                                 "a source whose stem names a known component") from None
+                                 "a source whose stem names a known component"
+                                 + (f" (resources/<name>.fmu with <name> one of {known})"
+                                    if known else "")) from None
         except ImportError as e:
             raise InputFileError(system.file, f"Component[{el.name}].source", el.source,
                                  f"a component that can be imported ({e})") from None
@@ -312,8 +322,8 @@ def _given(file: Path, ev: dict, defaults: dict, key: str, where: str) -> str:
     return value
 
 
-def _parameters(file: Path, data: dict, classes: dict[str, type],
-                seed: int | None) -> tuple[dict, dict]:
+def _parameters(file: Path, data: dict, system: SystemStructure, classes: dict[str, type],
+                seed: int | None) -> tuple[dict, dict, dict]:
     raw = data.get("parameters", {})
     if not isinstance(raw, dict):
         raise InputFileError(file, "parameters", raw, 'a mapping {"component.name": value}')
@@ -334,9 +344,18 @@ def _parameters(file: Path, data: dict, classes: dict[str, type],
         for fmi_name, v in items:
             values[model][fmi_name] = v
             keys[(model, fmi_name)] = key
+    # imported here, not at the top: ``python -m quadfdi.orchestrator.ssv`` warns when the
+    # package's own imports have loaded the module already
+    from .ssv import apply_parameter_sets
+
     params: dict[str, Any] = {}
+    bound: dict[str, dict[str, Any]] = {}
     for model, cls in classes.items():
-        defaults = cls.default_params()
+        element = system.element(model)
+        defaults, origin = apply_parameter_sets(element.parameter_sets, cls.default_params(),
+                                                model)
+        coerced = param_values(defaults)
+        bound[model] = {n: coerced[n] for n in origin}
         given = values[model]
         if seed is not None and "seed" in param_names(defaults) and "seed" not in given:
             given["seed"] = seed
@@ -354,10 +373,14 @@ def _parameters(file: Path, data: dict, classes: dict[str, type],
             cls(p)  # the constructor checks the ranges and the class's cross-field rules
         except ParameterError as e:
             key = keys.get((model, e.name))
+            if key is None and e.name in origin and e.name not in given:
+                pset, par = origin[e.name]
+                raise InputFileError(pset.file, f"{par.where}.{par.type}.value", e.value,
+                                     f"{model}.{e.name} {e.allowed}") from None
             where = f"parameters[{key!r}]" if key else \
                 f"parameters (giving {model}.{e.name})"
             raise InputFileError(file, where, e.value, e.allowed) from None
         params[model] = p
         coerced = param_values(p)
         values[model] = {n: coerced[n] for n in given}
-    return values, params
+    return values, params, bound

@@ -3,27 +3,43 @@
 Supported: one flat system of FMU components (``ssd:Component``) with typed connectors
 (``ssc:Real`` with a unit declared in ``ssd:Units``, ``ssc:Integer``, ``ssc:Boolean``), connections
 from an output (``startElement``/``startConnector``) to an input (``endElement``/``endConnector``;
-libcosim reads them in that order), and ``ssd:DefaultExperiment`` with the OSP step-size annotation
+libcosim reads them in that order), parameter bindings (``ssd:ParameterBindings`` /
+``ssd:ParameterBinding`` with a ``source`` .ssv file relative to the SSD, or an inline
+``ssd:ParameterValues``; read by :mod:`.ssv`, kept on each :class:`Element` in binding order), and
+``ssd:DefaultExperiment`` with the OSP step-size annotation
 ``<osp:Algorithm><osp:FixedStepAlgorithm baseStepSize="..."/></osp:Algorithm>`` (a bare
 ``osp:FixedStepAlgorithm`` is accepted too). Nested systems, signal dictionaries, parameter
-bindings and connection transformations are refused with an :class:`InputFileError` rather than
-ignored. Documents with a DOCTYPE (and so any entity declaration) are refused before use; the
-parser never resolves entities nor touches the network.
+mappings, binding prefixes and connection transformations are refused with an
+:class:`InputFileError` rather than ignored. Documents with a DOCTYPE (and so any entity
+declaration) are refused before use; the parser never resolves entities nor touches the network.
+
+An ``.ssp`` archive is extracted safely (:func:`.ssp.open_ssp`) into a temporary folder that
+lives as long as the returned :class:`SystemStructure` (its ``root``); messages about a file in
+the archive name it as ``archive.ssp!/member``.
 """
 from __future__ import annotations
 
-import zipfile
+import shutil
+import weakref
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
-from typing import Any, Mapping, NamedTuple
+from typing import TYPE_CHECKING, Any, Mapping, NamedTuple
+from urllib.parse import unquote, urlsplit
 
 from lxml import etree
 
 from .errors import InputFileError
 
+if TYPE_CHECKING:
+    from .ssv import ParameterSet
+
+# .ssv and .ssp are imported where used: both import this module, and both are run with
+# ``python -m``, which warns when the package's import chain has loaded the module already.
+
 __all__ = [
     "SSD_FILE",
     "Connector",
+    "ParameterBinding",
     "Element",
     "Connection",
     "DefaultExperiment",
@@ -31,6 +47,7 @@ __all__ = [
     "ConnectorMismatch",
     "locate_ssd",
     "load_ssd",
+    "relative_source",
     "check_connectors",
 ]
 
@@ -55,13 +72,25 @@ class Connector:
 
 
 @dataclass(frozen=True)
+class ParameterBinding:
+    """One ssd:ParameterBinding: its ``source`` as written in the SSD ('' for inline values),
+    the parsed parameter set and the binding's line in the SSD."""
+
+    source: str
+    parameter_set: ParameterSet
+    line: int | None = None
+
+
+@dataclass(frozen=True)
 class Element:
-    """One component: its name in the system, its source URI and its connectors."""
+    """One component: its name in the system, its source URI, its connectors and its parameter
+    bindings (in SSD order: a later binding wins)."""
 
     name: str
     source: str
     connectors: tuple[Connector, ...]
     _by_name: dict = field(default_factory=dict, compare=False, repr=False)
+    bindings: tuple[ParameterBinding, ...] = ()
 
     def __post_init__(self):
         self._by_name.update((c.name, c) for c in self.connectors)
@@ -73,6 +102,18 @@ class Element:
 
     def connector(self, name: str) -> Connector | None:
         return self._by_name.get(name)
+
+    @property
+    def parameter_sets(self) -> tuple[ParameterSet, ...]:
+        return tuple(b.parameter_set for b in self.bindings)
+
+    def start_values(self) -> dict[str, Any]:
+        """``{fmi_name: value}`` of every binding, a later binding winning: what an FMU slave
+        sets before initialization (unchecked here; :func:`.ssv.apply_parameter_sets` checks)."""
+        out: dict[str, Any] = {}
+        for b in self.bindings:
+            out.update(b.parameter_set.values())
+        return out
 
 
 class Connection(NamedTuple):
@@ -95,7 +136,10 @@ class DefaultExperiment:
 
 @dataclass(frozen=True)
 class SystemStructure:
-    """A parsed SSD: where it came from, its elements, connections, units and experiment."""
+    """A parsed SSD: where it came from (``file``: the .ssd, or the .ssp archive), its elements,
+    connections, units and experiment. ``root`` is the folder the SSD's relative URIs
+    (``resources/plant.fmu``, ``airframe.ssv``) resolve against: the SSD's folder, or for an
+    archive the folder it was extracted into (``archive``), removed with this object."""
 
     file: Path
     name: str
@@ -103,6 +147,13 @@ class SystemStructure:
     connections: tuple[Connection, ...]
     units: dict = field(default_factory=dict)  # unit name -> {base unit exponent: int, factor, offset}
     experiment: DefaultExperiment = DefaultExperiment()
+    root: Path | None = None
+    archive: Path | None = None
+
+    @property
+    def ssd_path(self) -> Path:
+        """The SSD file itself (inside ``root`` for an archive)."""
+        return self.root / SSD_FILE if self.archive is not None else self.file
 
     def element(self, name: str) -> Element | None:
         for e in self.elements:
@@ -140,18 +191,9 @@ def locate_ssd(path: str | Path) -> Path:
                          f"an existing folder holding {SSD_FILE}, an .ssd file or an .ssp archive")
 
 
-def _read_bytes(p: Path) -> bytes:
-    if p.suffix.lower() == ".ssp":
-        try:
-            with zipfile.ZipFile(p) as z:
-                return z.read(SSD_FILE)
-        except (zipfile.BadZipFile, KeyError) as e:
-            raise InputFileError(p, "(archive)", str(p),
-                                 f"a zip archive holding {SSD_FILE} ({e})") from None
-    return p.read_bytes()
-
-
-def _parse_xml(file: Path, data: bytes) -> etree._Element:
+def parse_xml(file: Any, data: bytes, document: str = "a system structure") -> etree._Element:
+    """The root of ``data``, parsed without DTDs, entities or network access; a document with a
+    DOCTYPE is refused. ``document`` names the kind of file in the message."""
     parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False,
                              dtd_validation=False, huge_tree=False, remove_comments=True,
                              remove_pis=True)
@@ -163,15 +205,20 @@ def _parse_xml(file: Path, data: bytes) -> etree._Element:
     info = root.getroottree().docinfo
     if info.doctype or info.internalDTD is not None or info.externalDTD is not None:
         raise InputFileError(file, "DOCTYPE", info.doctype or "<!DOCTYPE ...>",
-                             "no DOCTYPE or entity declarations in a system structure")
+                             f"no DOCTYPE or entity declarations in {document}")
     return root
 
 
-def _where(el: etree._Element, what: str = "") -> str:
+def where(el: etree._Element, what: str = "") -> str:
+    """``Tag[name] (line n).attribute`` for messages."""
     tag = etree.QName(el).localname
     name = el.get("name")
     label = f"{tag}[{name}]" if name is not None else tag
     return f"{label} (line {el.sourceline}){'.' + what if what else ''}"
+
+
+_parse_xml = parse_xml
+_where = where
 
 
 def _float(file: Path, el: etree._Element, attr: str, default: float | None) -> float | None:
@@ -192,8 +239,33 @@ def load_ssd(path: str | Path) -> SystemStructure:
     most one connection into each input. Every problem is an :class:`InputFileError` naming the
     file, the element (with its line), the value found and what is allowed.
     """
-    file = locate_ssd(path)
-    root = _parse_xml(file, _read_bytes(file))
+    found = locate_ssd(path)
+    if found.suffix.lower() != ".ssp":
+        return _load(found, found, found.parent, None)
+    from .ssp import open_ssp
+
+    folder = open_ssp(found)
+    try:
+        if not (folder / SSD_FILE).is_file():
+            raise InputFileError(found, "(archive)", str(found),
+                                 f"an .ssp archive holding {SSD_FILE} at its top level")
+        system = _load(found, f"{found}!/{SSD_FILE}", folder, found)
+    except BaseException:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise
+    weakref.finalize(system, shutil.rmtree, str(folder), True)
+    return system
+
+
+def _load(found: Path, file: Any, folder: Path, archive: Path | None) -> SystemStructure:
+    """Parse the SSD at ``folder`` (``found`` itself when it is an .ssd); ``file`` names it in
+    messages."""
+    ssd = found if archive is None else folder / SSD_FILE
+    try:
+        data = ssd.read_bytes()
+    except OSError as e:
+        raise InputFileError(file, "(file)", str(ssd), f"a readable {SSD_FILE} ({e})") from None
+    root = _parse_xml(file, data)
     if root.tag != _SSD + "SystemStructureDescription":
         raise InputFileError(file, "root element", etree.QName(root).text,
                              "ssd:SystemStructureDescription of SSP 1.0")
@@ -204,11 +276,16 @@ def load_ssd(path: str | Path) -> SystemStructure:
     system = root.find(_SSD + "System")
     if system is None:
         raise InputFileError(file, _where(root), "no ssd:System", "exactly one ssd:System")
-    elements = _elements(file, system, units)
+
+    def member(rel: str) -> str:
+        return f"{archive}!/{rel}" if archive is not None else str(folder / rel)
+
+    elements = _elements(file, system, units, folder, member)
     connections = _connections(file, system, {e.name: e for e in elements})
-    return SystemStructure(file=file, name=system.get("name", root.get("name", "")),
+    return SystemStructure(file=found, name=system.get("name", root.get("name", "")),
                            elements=tuple(elements), connections=tuple(connections),
-                           units=units, experiment=_experiment(file, root))
+                           units=units, experiment=_experiment(file, root), root=folder,
+                           archive=archive)
 
 
 def _units(file: Path, root: etree._Element) -> dict:
@@ -232,7 +309,8 @@ def _units(file: Path, root: etree._Element) -> dict:
     return units
 
 
-def _elements(file: Path, system: etree._Element, units: dict) -> list[Element]:
+def _elements(file: Any, system: etree._Element, units: dict, folder: Path,
+              member) -> list[Element]:
     out: list[Element] = []
     seen: set[str] = set()
     block = system.find(_SSD + "Elements")
@@ -255,15 +333,86 @@ def _elements(file: Path, system: etree._Element, units: dict) -> list[Element]:
         if not source:
             raise InputFileError(file, _where(el, "source"), source, "a source URI such as "
                                  "resources/<name>.fmu")
-        if el.find(_SSD + "ParameterBindings") is not None:
-            raise InputFileError(file, _where(el, "ParameterBindings"), "ssd:ParameterBindings",
-                                 "none: set parameters in the scenario file (parameter bindings "
-                                 "are not supported yet)")
-        out.append(Element(name, source, tuple(_connectors(file, el, units))))
+        out.append(Element(name, source, tuple(_connectors(file, el, units)),
+                           bindings=tuple(_bindings(file, el, units, folder, member))))
     return out
 
 
-def _connectors(file: Path, comp: etree._Element, units: dict) -> list[Connector]:
+def relative_source(source: str) -> PurePosixPath | None:
+    """The relative path a URI such as ``airframe.ssv`` or ``resources/plant.fmu`` names inside
+    the system folder; None for an absolute path, a scheme (``http:``, ``file:``), a query or
+    fragment, a backslash, or a path that leaves the folder (``..``)."""
+    parts = urlsplit(source)
+    if parts.scheme or parts.netloc or parts.query or parts.fragment:
+        return None
+    path = unquote(parts.path)
+    if not path or "\\" in path or "\x00" in path:
+        return None
+    rel = PurePosixPath(path)
+    if rel.is_absolute() or ".." in rel.parts or rel == PurePosixPath("."):
+        return None
+    return rel
+
+
+def _bindings(file: Any, comp: etree._Element, units: dict, folder: Path,
+              member) -> list[ParameterBinding]:
+    block = comp.find(_SSD + "ParameterBindings")
+    if block is None:
+        return []
+    from .ssv import PARAMETER_SET_TYPE, load_ssv, parse_parameter_set
+
+    owner = f"Component[{comp.get('name')}]"
+
+    def at(el: etree._Element, what: str = "") -> str:
+        return f"{owner}.{_where(el, what)}"
+
+    out: list[ParameterBinding] = []
+    for b in block:
+        if not isinstance(b.tag, str):
+            continue
+        if b.tag != _SSD + "ParameterBinding":
+            raise InputFileError(file, at(b), etree.QName(b).text, "ssd:ParameterBinding")
+        kind = b.get("type", PARAMETER_SET_TYPE)
+        if kind != PARAMETER_SET_TYPE:
+            raise InputFileError(file, at(b, "type"), kind, PARAMETER_SET_TYPE)
+        if b.get("prefix", ""):
+            raise InputFileError(file, at(b, "prefix"), b.get("prefix"),
+                                 "no prefix (parameter names are the component's own)")
+        if b.get("sourceBase", "SSD") != "SSD":
+            raise InputFileError(file, at(b, "sourceBase"), b.get("sourceBase"),
+                                 "SSD (sources relative to the SSD)")
+        if b.find(_SSD + "ParameterMapping") is not None:
+            raise InputFileError(file, at(b), "ssd:ParameterMapping",
+                                 "none (parameter mappings are not supported)")
+        inline = b.find(_SSD + "ParameterValues")
+        source = b.get("source")
+        if source is not None and inline is not None:
+            raise InputFileError(file, at(b), "source and ssd:ParameterValues",
+                                 "either a source or inline ssd:ParameterValues")
+        if inline is not None:
+            sets = [c for c in inline if isinstance(c.tag, str)]
+            if len(sets) != 1:
+                raise InputFileError(file, at(inline), f"{len(sets)} elements",
+                                     "one inline ssv:ParameterSet")
+            pset = parse_parameter_set(file, sets[0], units)
+            out.append(ParameterBinding("", pset, b.sourceline))
+            continue
+        rel = relative_source(source or "")
+        if rel is None:
+            raise InputFileError(file, at(b, "source"), source,
+                                 "a relative path to an .ssv file inside the system folder "
+                                 "(no scheme, no absolute path, no '..')")
+        path = folder / rel
+        if not path.is_file():
+            raise InputFileError(file, at(b, "source"), source,
+                                 f"an existing .ssv file relative to the SSD (looked at "
+                                 f"{member(rel.as_posix())})")
+        pset = load_ssv(path, member(rel.as_posix()))
+        out.append(ParameterBinding(source, pset, b.sourceline))
+    return out
+
+
+def _connectors(file: Any, comp: etree._Element, units: dict) -> list[Connector]:
     out: list[Connector] = []
     seen: set[str] = set()
     block = comp.find(_SSD + "Connectors")
