@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .base import Component, ParameterError, Var, param, vector
+from .base import Component, InputError, ParameterError, Var, param, vector
 from .plant import HUMMINGBIRD
 from .rigidbody import YAW_SIGN, body_rates, body_z_axis, gyro, h_times, hdot_omega
 
@@ -293,9 +293,10 @@ class FaultDetector(Component):
         if self._dt is None:
             self._dt = dt
             self._windows = self._make_windows(dt)
-        elif abs(dt - self._dt) > 1e-12 * self._dt:
-            raise ParameterError("step size", dt, f"constant ({self._dt}) for the moving windows",
-                                 self.NAME)
+        elif abs(dt - self._dt) > 1e-6 * self._dt:
+            # a master on a nanosecond clock hands steps that differ from the first by ulps
+            raise InputError("communication step size", dt,
+                             f"constant ({self._dt} s) for the moving windows", self.NAME)
         x = self.u[0:12]
         fmax = p.f_max
         # model thrust: the commands through the motors' lag; its mean over the step drives the model

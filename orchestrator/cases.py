@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -52,7 +53,9 @@ def run_cases(engine: str = "inprocess", workers: int = 2, cases=CASES) -> dict[
     if workers <= 1:
         results = [_one(j) for j in jobs]
     else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        # fresh interpreters (see fmus/build.py on FMU module names)
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
             results = list(pool.map(_one, jobs))
     return {name: r for (name, _), r in zip(cases, results)}
 

@@ -35,8 +35,9 @@ def _run_parser(sub) -> None:
                        description="Run SCENARIO (JSON or YAML) on its system and write "
                        "results.csv, summary.json and plots into --out.")
     p.add_argument("scenario", type=Path, help="scenario file (.json, .yaml, .yml)")
-    p.add_argument("--engine", choices=ENGINES, default="inprocess",
-                   help="inprocess: components in this process; cosim: FMUs (not yet available)")
+    p.add_argument("--engine", choices=ENGINES, default="cosim",
+                   help="cosim (default): the FMUs of build/fmus through fmpy, built when "
+                   "missing; inprocess: the component objects in this process")
     p.add_argument("--out", type=Path, default=None,
                    help="results folder (default: results/<scenario stem>)")
     p.add_argument("--quiet", action="store_true", help="do not print the summary")
@@ -120,6 +121,49 @@ def _design(args: argparse.Namespace) -> int:
     return 0
 
 
+def _build_parser(sub) -> None:
+    p = sub.add_parser("build", help="build the FMUs (one per component)",
+                       description="Build one FMI 2.0 co-simulation FMU per component.")
+    p.add_argument("names", nargs="*", metavar="NAME",
+                   help="plant, controller, detector, trajectory, wind (default: all)")
+    p.add_argument("--out", default=None, help="folder (default: build/fmus of the checkout)")
+    p.set_defaults(func=_build)
+
+
+def _build(args: argparse.Namespace) -> int:
+    from ..fmus.build import BuildError, build_fmus
+    from .cosim import BUILD_DIR
+
+    try:
+        paths = build_fmus(args.out or BUILD_DIR, args.names or None)
+    except BuildError as e:
+        print(f"quadfdi build: error: {e}", file=sys.stderr)
+        return EXIT_FAILED
+    for path in paths:
+        print(f"{path}  {path.stat().st_size // 1024} KiB")
+    return EXIT_OK
+
+
+def _validate_parser(sub) -> None:
+    p = sub.add_parser("validate", help="validate FMUs against the FMI 2.0 standard",
+                       description="Check FMUs with fmpy's validate_fmu and the project's own "
+                       "packaging checks.")
+    p.add_argument("fmus", nargs="+", metavar="FMU")
+    p.set_defaults(func=_validate)
+
+
+def _validate(args: argparse.Namespace) -> int:
+    from ..fmus.build import validate_fmus
+
+    bad = 0
+    for path, problems in validate_fmus(args.fmus).items():
+        print(f"{path}: {'valid' if not problems else f'{len(problems)} problem(s)'}")
+        for p in problems:
+            print(f"  - {p}")
+        bad += bool(problems)
+    return EXIT_OK if bad == 0 else EXIT_INPUT
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="quadfdi", description="Quadrotor rotor-failure "
                                      "detection and fault-tolerant control: co-simulation runs.")
@@ -128,6 +172,8 @@ def build_parser() -> argparse.ArgumentParser:
     _check_parser(sub)
     _cases_parser(sub)
     _design_parser(sub)
+    _build_parser(sub)
+    _validate_parser(sub)
     return parser
 
 

@@ -2,8 +2,9 @@
 
 ``engine="inprocess"`` runs every SSD component as a component object in this process
 (:class:`.slaves.InProcessSlave`; the component is the registry entry of the source's stem,
-``resources/plant.fmu`` -> ``plant``). ``engine="cosim"`` (FMU slaves) is reserved for a later
-version and raises :class:`NotAvailableError`.
+``resources/plant.fmu`` -> ``plant``). ``engine="cosim"`` runs each as its FMU through fmpy
+(:class:`.fmu_slave.FmuSlave`, located by :func:`.cosim.locate_fmu`); the SSD's parameter sets
+and the scenario's parameters become the FMUs' start values. Both give the same time series.
 """
 from __future__ import annotations
 
@@ -24,17 +25,25 @@ ENGINES = ("inprocess", "cosim")
 
 
 def build_master(scenario: Scenario, method: str = JACOBI,
-                 order: Sequence[str] | None = None) -> Master:
-    """The in-process master for ``scenario``: one slave per SSD element, its parameters, the
-    SSD's connections. The SSD's connectors must agree with the component classes."""
+                 order: Sequence[str] | None = None, engine: str = "inprocess",
+                 fmu_dir: Path | None = None) -> Master:
+    """The master for ``scenario``: one slave per SSD element (a component object, or with
+    ``engine="cosim"`` its FMU), its parameters, the SSD's connections. The SSD's connectors must
+    agree with the component classes."""
     from .slaves import InProcessSlave
 
     system = scenario.system
     for m in check_connectors(system, scenario.classes, complete=False):
         raise InputFileError(system.file, f"Component[{m.element}].Connector[{m.connector}]",
                              m.in_ssd, f"{m.aspect}: the component class has {m.in_class!r}")
-    slaves = [InProcessSlave(e.name, scenario.classes[e.name], scenario.parameters.get(e.name))
-              for e in system.elements]
+    if engine == "cosim":
+        from .cosim import fmu_slaves
+
+        slaves = fmu_slaves(scenario, fmu_dir)
+    else:
+        # the Params with the SSD's parameter bindings and then the scenario's parameters
+        slaves = [InProcessSlave(e.name, scenario.classes[e.name], scenario.params.get(e.name))
+                  for e in system.elements]
     try:
         return Master(slaves, system.connections, scenario.step_size, method=method, order=order)
     except ValueError as e:  # a bad method or order: the caller's choice, not a bug
@@ -45,7 +54,8 @@ def run_scenario(path: str | Path, engine: str = "inprocess", out: str | Path | 
                  quiet: bool = False, *,
                  registry: Mapping[str, type] | Callable[[str], type] | None = None,
                  method: str = JACOBI, order: Sequence[str] | None = None,
-                 output_interval: int = 1, plots: bool = True) -> dict:
+                 output_interval: int = 1, plots: bool = True,
+                 fmu_dir: str | Path | None = None) -> dict:
     """Run the scenario at ``path``; return its summary (see :class:`.observers.Summary`).
 
     With ``out`` the folder gets ``results.csv`` (outputs every ``output_interval`` steps),
@@ -56,10 +66,7 @@ def run_scenario(path: str | Path, engine: str = "inprocess", out: str | Path | 
     if engine not in ENGINES:
         raise NotAvailableError(f"engine {engine!r} is not allowed: one of {', '.join(ENGINES)}")
     scenario = load_scenario(path, registry)
-    if engine == "cosim":
-        raise NotAvailableError("engine 'cosim' (FMU slaves) is not available yet; "
-                                "use --engine inprocess")
-    master = build_master(scenario, method, order)
+    master = build_master(scenario, method, order, engine, fmu_dir)
 
     names = {e.name for e in scenario.system.elements}
     traj = scenario.params.get("trajectory")

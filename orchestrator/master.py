@@ -294,8 +294,14 @@ class Master:
         next_ev = evs[0][0] if evs else -1
         slave_range = range(n)
         who = 0
+        # libcosim's clock: an integer count of nanoseconds, t_k = (t0 + k step) ns / 1e9 and each
+        # step t_{k+1} - t_k, so both masters hand the FMUs the very same doubles
+        ns, t0_ns = round(dt * 1e9), round(t0 * 1e9)
+        t_next = t0_ns / 1e9
         for k in range(n_steps):
-            t = t0 + k * dt
+            t = t_next
+            t_next = (t0_ns + (k + 1) * ns) / 1e9
+            h = t_next - t
             try:
                 if k == next_ev:
                     while ev_at < len(evs) and evs[ev_at][0] == k:
@@ -305,7 +311,7 @@ class Master:
                     next_ev = evs[ev_at][0] if ev_at < len(evs) else -1
                 if seidel:
                     for who, step, get, out_groups in sequence:
-                        step(t, dt)
+                        step(t, h)
                         outs[who] = get()
                         for src, who, pos, dst, setter in out_groups:
                             o = outs[src]
@@ -316,7 +322,7 @@ class Master:
                             setter(dst, vals)
                 else:
                     for who in slave_range:
-                        steppers[who](t, dt)
+                        steppers[who](t, h)
                     for who in slave_range:
                         outs[who] = getters[who]()
                     for src, who, pos, dst, setter in groups:
@@ -330,12 +336,12 @@ class Master:
                 err = SlaveError(slaves[who].name, t, _text(e))
                 return RunResult("failed", k, t, error=err)
             k1 = k + 1
-            t1 = t0 + k1 * dt
+            t1 = t_next
             for f in observe:
                 reason = f(k1, t1, outs)
                 if reason:
                     return RunResult("crashed", k1, t1, reason=reason)
-        return RunResult("completed", n_steps, t0 + n_steps * dt)
+        return RunResult("completed", n_steps, (t0_ns + n_steps * ns) / 1e9)
 
 
 def _modified(m: dict, dst: list, vals: list) -> list:

@@ -26,7 +26,8 @@ def test_completed_run_exits_0_and_writes_results(tmp_path, capsys):
     fault = {"time": 0.1, "model": "plant", "variable": "alpha[2]", "action": "override",
              "value": 0.3}
     out = tmp_path / "out"
-    assert main(["run", str(_hover(tmp_path, events=[fault])), "--out", str(out)]) == 0
+    assert main(["run", str(_hover(tmp_path, events=[fault])), "--out", str(out),
+                 "--engine", "inprocess"]) == 0
     printed = capsys.readouterr().out
     assert "completed" in printed and "rotor 2 at alpha = 0.3 from 0.1 s" in printed
     s = json.loads((out / "summary.json").read_text())
@@ -70,16 +71,21 @@ def test_failing_component_exits_1(tmp_path, capsys, monkeypatch):
 
     monkeypatch.setattr(Wind, "step", broken)
     out = tmp_path / "out"
-    assert main(["run", str(_hover(tmp_path)), "--out", str(out), "--quiet"]) == 1
+    assert main(["run", str(_hover(tmp_path)), "--out", str(out), "--quiet",
+                 "--engine", "inprocess"]) == 1
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "failed"
     assert "'wind'" in s["error"] and "t = 0.05" in s["error"] and "on fire" in s["error"]
 
 
-def test_cosim_engine_is_not_available_yet(tmp_path, capsys):
-    assert main(["run", str(_hover(tmp_path)), "--engine", "cosim", "--out", str(tmp_path)]) == 2
-    err = capsys.readouterr().err
-    assert "not available yet" in err and len(err.strip().splitlines()) == 1
+def test_cosim_engine_runs_the_fmus(tmp_path, capsys):
+    from quadfdi.orchestrator.cosim import BUILD_DIR
+
+    assert main(["run", str(_hover(tmp_path)), "--engine", "cosim", "--out", str(tmp_path),
+                 "--quiet", "--no-plots"]) == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["engine"] == "cosim" and summary["status"] == "completed"
+    assert (BUILD_DIR / "plant.fmu").is_file()  # built on demand when missing
 
 
 def test_usage_errors_exit_2(tmp_path, capsys):

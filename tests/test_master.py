@@ -28,7 +28,8 @@ def test_step_count_is_end_over_step_and_times_are_k_dt(tmp_path):
     result, comps = _run(tmp_path, end=20.0, stepSize=0.001)
     assert result.status == "completed"
     assert result.steps == 20000
-    assert comps["counter"].times == [k * 0.001 for k in range(20000)]  # never a running sum
+    # never a running sum: libcosim's clock, an integer count of nanoseconds
+    assert comps["counter"].times == [k * 1_000_000 / 1e9 for k in range(20000)]
     assert result.stop_time == 20000 * 0.001
     assert comps["counter"].n == 20000
 
@@ -36,7 +37,7 @@ def test_step_count_is_end_over_step_and_times_are_k_dt(tmp_path):
 def test_ssd_default_experiment_gives_end_and_step(tmp_path):
     result, comps = _run(tmp_path)  # mock SSD: stopTime 1, baseStepSize 0.1
     assert result.steps == 10
-    assert comps["counter"].times[-1] == 9 * 0.1
+    assert comps["counter"].times[-1] == 9 * 100_000_000 / 1e9
 
 
 def test_initialization_propagates_through_a_chain(tmp_path):
@@ -64,7 +65,7 @@ def test_override_is_first_seen_by_the_step_starting_at_its_time(tmp_path):
     _, comps = _run(tmp_path, events=[ev])
     x = _x(comps)
     assert x[4] == 3.0 and x[5:] == [42.0] * 5
-    assert comps["log"].seen[5][0] == 5 * 0.1
+    assert comps["log"].seen[5][0] == 5 * 100_000_000 / 1e9
 
 
 def test_bias_adds_to_the_connected_value_until_reset(tmp_path):
@@ -132,7 +133,7 @@ def test_observer_can_stop_the_run_as_crashed(tmp_path):
 
     result, comps = _run(tmp_path, observers=[StopAt3()])
     assert (result.status, result.steps, result.reason) == ("crashed", 3, "lost")
-    assert result.stop_time == 3 * 0.1
+    assert result.stop_time == 3 * 100_000_000 / 1e9
     assert len(comps["counter"].times) == 3
 
 
