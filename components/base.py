@@ -69,20 +69,24 @@ class InputError(ValueError):
 
 
 class Var(NamedTuple):
-    """One input or output: FMI name, unit ('' for none), description, type ('Real'|'Integer')."""
+    """One input or output: FMI name, unit ('' for none), description, type ('Real'|'Integer'),
+    start value and, for an input, the closed range [lo, hi] it must lie in."""
 
     name: str
     unit: str
     description: str
     type: str = "Real"
     start: float = 0.0
+    lo: float = -math.inf
+    hi: float = math.inf
 
 
 def vector(base: str, n: int, unit: str, description: str, type: str = "Real",
-           start: float | tuple = 0.0) -> tuple[Var, ...]:
+           start: float | tuple = 0.0, lo: float = -math.inf,
+           hi: float = math.inf) -> tuple[Var, ...]:
     """``base[1]`` .. ``base[n]`` with a shared unit; ``description`` may contain ``{i}``."""
     starts = start if isinstance(start, tuple) else (start,) * n
-    return tuple(Var(f"{base}[{i}]", unit, description.format(i=i), type, starts[i - 1])
+    return tuple(Var(f"{base}[{i}]", unit, description.format(i=i), type, starts[i - 1], lo, hi)
                  for i in range(1, n + 1))
 
 
@@ -273,10 +277,12 @@ class Component:
         raise NotImplementedError
 
     def check_inputs(self) -> None:
-        """Raise :class:`InputError` for a non-finite input."""
+        """Raise :class:`InputError` for a non-finite input or one outside its range."""
         for var, value in zip(self.INPUTS, self.u):
             if not math.isfinite(value):
                 raise InputError(var.name, value, "a finite number", self.NAME)
+            if not var.lo <= value <= var.hi:
+                raise InputError(var.name, value, f"within [{var.lo:g}, {var.hi:g}]", self.NAME)
 
     # convenience for tests and the in-process engine
     @classmethod

@@ -78,7 +78,8 @@ class PlantParams:
 HUMMINGBIRD = PlantParams()
 
 _IN = (vector("thrust_cmd", 4, "N", "commanded thrust of rotor {i}", start=0.0)
-       + vector("alpha", 4, "1", "loss of effectiveness of rotor {i} (0 healthy, 1 lost)")
+       + vector("alpha", 4, "1", "loss of effectiveness of rotor {i} (0 healthy, 1 lost)",
+                lo=0.0, hi=1.0)
        + vector("wind_force", 3, "N", "wind force, NED component {i}")
        + vector("wind_moment", 3, "N.m", "wind moment, body component {i}"))
 _OUT = (vector("eta", 3, "rad", "Euler angle {i} (phi, theta, psi)")

@@ -109,14 +109,14 @@ def _guarded(method):
 class ComponentSlave(Fmi2Slave):
     """One component as an FMI 2.0 co-simulation slave; see the module docstring.
 
-    A wrapper sets ``component`` (the registry name, ``plant``), ``components_package`` (the
-    module name of its copy of ``components/``) and optionally ``input_ranges``, ``{input name:
-    (lo, hi)}`` checked at each step besides finiteness.
+    A wrapper sets ``component`` (the registry name, ``plant``) and ``components_package`` (the
+    module name of its copy of ``components/``). The inputs' ranges come from the component's
+    ``INPUTS`` (``Var.lo``/``Var.hi``); the component checks them, and they go into the model
+    description as min/max.
     """
 
     component: str = ""
     components_package: str = ""
-    input_ranges: dict[str, tuple[float, float]] = {}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -130,8 +130,8 @@ class ComponentSlave(Fmi2Slave):
         self._p: dict[str, Any] = base.param_values(self._defaults)
         self._meta = base.param_meta(self._defaults)
         self._u: list = [v.start for v in cls.INPUTS]
-        index = {v.name: i for i, v in enumerate(cls.INPUTS)}
-        self._ranges = [(index[n], n, lo, hi) for n, (lo, hi) in self.input_ranges.items()]
+        self._ranges = [(v.name, v.lo, v.hi) for v in cls.INPUTS
+                        if math.isfinite(v.lo) or math.isfinite(v.hi)]
         self._phase = _INSTANTIATED
         self._c = self._build(self._p)
         self._built_p = dict(self._p)
@@ -145,7 +145,11 @@ class ComponentSlave(Fmi2Slave):
         return importlib.import_module(self.components_package).component_class(self.component)
 
     def _register(self) -> None:
+        # value reference -> index into u / y, for the batched accessors below
+        self._in_ix: dict[int, int] = {}
+        self._out_ix: dict[int, int] = {}
         for i, v in enumerate(self._cls.INPUTS):
+            self._in_ix[len(self.vars)] = i
             kind = Integer if v.type == "Integer" else Real
             self.register_variable(kind(
                 v.name, causality=Fmi2Causality.input, description=v.description,
@@ -154,6 +158,7 @@ class ComponentSlave(Fmi2Slave):
                 getter=self._input_getter(i),
                 setter=self._input_setter(i)))
         for i, v in enumerate(self._cls.OUTPUTS):
+            self._out_ix[len(self.vars)] = i
             kind = Integer if v.type == "Integer" else Real
             self.register_variable(kind(
                 v.name, causality=Fmi2Causality.output, description=v.description,
@@ -168,6 +173,48 @@ class ComponentSlave(Fmi2Slave):
                 variability=(Fmi2Variability.tunable if meta.get("tunable")
                              else Fmi2Variability.fixed),
                 getter=self._param_getter(name), setter=self._param_setter(name)))
+
+    # While stepping, inputs and outputs are plain list entries: read and write them in one
+    # comprehension instead of pythonfmu's per-variable getter/setter calls (half of an FMU's
+    # cost at 1 ms). Anything else (parameters, initialization, a wrong type) takes the
+    # general path of pythonfmu, which also reports errors.
+    def get_real(self, vrs):
+        if self._phase == _STEPPING:
+            y, ix = self._c.y, self._out_ix
+            try:
+                return [float(y[ix[vr]]) for vr in vrs]
+            except KeyError:
+                pass
+        return super().get_real(vrs)
+
+    def get_integer(self, vrs):
+        if self._phase == _STEPPING:
+            y, ix = self._c.y, self._out_ix
+            try:
+                return [int(y[ix[vr]]) for vr in vrs]
+            except KeyError:
+                pass
+        return super().get_integer(vrs)
+
+    def set_real(self, vrs, values):
+        ix = self._in_ix
+        if self._phase == _STEPPING and all(vr in ix for vr in vrs):
+            u = self._u
+            for vr, value in zip(vrs, values):
+                u[ix[vr]] = value
+            self._stale_outputs = True
+            return
+        super().set_real(vrs, values)
+
+    def set_integer(self, vrs, values):
+        ix = self._in_ix
+        if self._phase == _STEPPING and all(vr in ix for vr in vrs):
+            u = self._u
+            for vr, value in zip(vrs, values):
+                u[ix[vr]] = value
+            self._stale_outputs = True
+            return
+        super().set_integer(vrs, values)
 
     def _input_getter(self, i: int):
         return lambda: self._u[i]
@@ -210,8 +257,9 @@ class ComponentSlave(Fmi2Slave):
             out[v.name] = {"unit": v.unit or None, "start": v.start, "description": v.description}
         for v in self._cls.OUTPUTS:
             out[v.name] = {"unit": v.unit or None, "description": v.description}
-        for _, name, lo, hi in self._ranges:
-            out[name].update(min=lo, max=hi)
+        for name, lo, hi in self._ranges:
+            out[name].update(min=lo if math.isfinite(lo) else None,
+                             max=hi if math.isfinite(hi) else None)
         for name, meta in self._meta.items():
             out[name] = {"unit": meta.get("unit") or None, "min": meta.get("lo"),
                          "max": meta.get("hi"), "start": self._p[name],
@@ -264,10 +312,6 @@ class ComponentSlave(Fmi2Slave):
         c.u[:] = self._u
         try:
             c.check_inputs()
-            for i, name, lo, hi in self._ranges:
-                if not lo <= c.u[i] <= hi:
-                    raise self._base.InputError(name, c.u[i], f"within [{lo:g}, {hi:g}]",
-                                                self._cls.NAME)
             c.step(current_time, step_size)
         except self._errors as exc:
             c.u[:] = held
@@ -336,5 +380,5 @@ class ComponentSlave(Fmi2Slave):
 # every callback pythonfmu forwards: an exception in one of them must be logged and balanced
 for _name in ("setup_experiment", "terminate", "get_integer", "get_real", "get_boolean",
               "get_string", "set_integer", "set_real", "set_boolean", "set_string"):
-    setattr(ComponentSlave, _name, _guarded(getattr(Fmi2Slave, _name)))
+    setattr(ComponentSlave, _name, _guarded(getattr(ComponentSlave, _name)))
 del _name

@@ -16,8 +16,7 @@ _support.hold_namespace(globals())  # pythonfmu 0.7 releases it once per instanc
 
 
 class QuadfdiPlant(_support.ComponentSlave):
-    """The plant; the loss of effectiveness ``alpha[i]`` must lie in [0, 1] (the model clips)."""
+    """The plant; the loss of effectiveness ``alpha[i]`` must lie in [0, 1]."""
 
     component = "plant"
     components_package = _NAMES["components"]
-    input_ranges = {f"alpha[{i}]": (0.0, 1.0) for i in range(1, 5)}

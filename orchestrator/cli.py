@@ -164,6 +164,47 @@ def _validate(args: argparse.Namespace) -> int:
     return EXIT_OK if bad == 0 else EXIT_INPUT
 
 
+def _sweep_parser(sub) -> None:
+    p = sub.add_parser("sweep", help="run a campaign of scenarios: a sweep or Monte Carlo",
+                       description="Expand SPEC (JSON or YAML: a base scenario and the factors to "
+                       "vary) into cases, run each on a local pool or a Dask cluster, and write "
+                       "DIR/results.csv, results.parquet, plots and summary.txt. A campaign "
+                       "started again on the same DIR resumes where it stopped.")
+    p.add_argument("spec", type=Path, help="sweep spec (.json, .yaml, .yml; see ssp/sweeps/)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="campaign folder (default: results/<spec stem>)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local worker processes (default: one per core)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on the Dask distributed cluster at ADDRESS (tcp://HOST:PORT)")
+    p.add_argument("--engine", choices=ENGINES, default="inprocess",
+                   help="inprocess (default): the component objects; cosim: the FMUs")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress bar and no summary on the terminal")
+    p.set_defaults(func=_sweep)
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from .campaign import run_campaign
+
+    if args.workers is not None and args.workers < 1:
+        print(f"quadfdi sweep: error: --workers = {args.workers} is not allowed: an integer >= 1",
+              file=sys.stderr)
+        return EXIT_INPUT
+    if args.scheduler is not None and "://" not in args.scheduler:
+        print(f"quadfdi sweep: error: --scheduler = {args.scheduler!r} is not allowed: an "
+              "address like tcp://HOST:PORT", file=sys.stderr)
+        return EXIT_INPUT
+    try:
+        result = run_campaign(args.spec, args.out, workers=args.workers,
+                              scheduler=args.scheduler, engine=args.engine, quiet=args.quiet)
+    except KeyboardInterrupt:
+        print("quadfdi sweep: interrupted; the finished cases are kept in progress.jsonl: run "
+              "the same command again to resume", file=sys.stderr)
+        return 130
+    return EXIT_FAILED if any(r["status"] == "failed" for r in result.rows) else EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="quadfdi", description="Quadrotor rotor-failure "
                                      "detection and fault-tolerant control: co-simulation runs.")
@@ -174,6 +215,7 @@ def build_parser() -> argparse.ArgumentParser:
     _design_parser(sub)
     _build_parser(sub)
     _validate_parser(sub)
+    _sweep_parser(sub)
     return parser
 
 

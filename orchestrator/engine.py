@@ -9,12 +9,13 @@ and the scenario's parameters become the FMUs' start values. Both give the same 
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
 from .errors import InputFileError, NotAvailableError, QuadfdiError
 from .master import JACOBI, Master, RunResult
-from .observers import (Recorder, Summary, VehicleLost, fault_intervals, fault_of, gust_intervals,
+from .observers import (Progress, Recorder, Summary, VehicleLost, fault_intervals, fault_of, gust_intervals,
                         write_csv, write_summary)
 from .scenario import Scenario, load_scenario
 from .ssd import check_connectors
@@ -80,6 +81,8 @@ def run_scenario(path: str | Path, engine: str = "inprocess", out: str | Path | 
         observers.append(recorder)
     if "plant" in names:
         observers.append(VehicleLost())
+    if not quiet and sys.stderr.isatty():
+        observers.append(Progress())
     result: RunResult = master.run(scenario.n_steps, scenario.events, observers)
 
     report = dict(summary.result)

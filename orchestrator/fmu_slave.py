@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import shutil
 import tempfile
-from ctypes import byref
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -59,6 +58,9 @@ class FmuSlave(Slave):
         self._oi_vr = (fmi2ValueReference * len(self._out_int))(
             *[self._out_vr[i] for i in self._out_int])
         self._oi_val = (fmi2Integer * len(self._out_int))()
+        # Real values then Integer values, put back into output order by one permutation
+        where = {i: n for n, i in enumerate(self._out_real + self._out_int)}
+        self._out_perm = [where[i] for i in range(len(outs))]
         self._set_cache: dict[tuple, tuple] = {}
         extract(str(self.path), unzipdir=self._unzip)
 
@@ -71,12 +73,8 @@ class FmuSlave(Slave):
         self._callbacks.logger = self._logger
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
-            from fmpy.logging import addLoggerProxy
-
-            addLoggerProxy(byref(self._callbacks))
-        except Exception:  # pragma: no cover - the proxy only formats printf arguments
-            pass
+        # no fmpy logger proxy: it keeps one Python logger per process (the last one set), and
+        # pythonfmu FMUs format their messages themselves
         self._fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._unzip,
                               modelIdentifier=md.coSimulation.modelIdentifier,
                               instanceName=name)
@@ -102,7 +100,8 @@ class FmuSlave(Slave):
     # --- life cycle ------------------------------------------------------------------------
     def setup(self, start: float, stop: float) -> None:
         try:
-            self._fmu.instantiate(callbacks=self._callbacks)
+            # logging on: the FMUs log only errors, and those are what a failed run reports
+            self._fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         except Exception:
             raise SlaveError(self.name, None, "fmi2Instantiate failed: "
                              + ("; ".join(self.messages[-5:]) or "no message")) from None
@@ -168,20 +167,17 @@ class FmuSlave(Slave):
 
     def get_all_outputs(self) -> list:
         c = self._fmu.component
-        out = [0.0] * len(self.output_names)
         if self._out_real:
             st = self._get_real(c, self._or_vr, len(self._out_real), self._or_val)
             if st > 1:
                 self._fail("fmi2GetReal", st)
-            for i, v in zip(self._out_real, self._or_val):
-                out[i] = v
-        if self._out_int:
-            st = self._get_int(c, self._oi_vr, len(self._out_int), self._oi_val)
-            if st > 1:
-                self._fail("fmi2GetInteger", st)
-            for i, v in zip(self._out_int, self._oi_val):
-                out[i] = v
-        return out
+        if not self._out_int:
+            return self._or_val[:]
+        st = self._get_int(c, self._oi_vr, len(self._out_int), self._oi_val)
+        if st > 1:
+            self._fail("fmi2GetInteger", st)
+        both = self._or_val[:] + self._oi_val[:]
+        return [both[j] for j in self._out_perm]
 
     def get_outputs(self, indices: Sequence[int]) -> list:
         out = self.get_all_outputs()

@@ -279,6 +279,12 @@ class Master:
         mods: list[dict] = [{} for _ in slaves]  # per slave: input index -> (is_override, value)
         own = [list(s.input_starts) for s in slaves]
         groups = [(s, d, pos, dst, setters[d]) for s, d, pos, dst in self._groups]
+        by_dest: dict[int, tuple[list, list]] = {}
+        for s, d, pos, dst in self._groups:
+            pairs, idx = by_dest.setdefault(d, ([], []))
+            pairs.extend((s, p) for p in pos)
+            idx.extend(dst)
+        inbound = [(d, pairs, idx, setters[d]) for d, (pairs, idx) in sorted(by_dest.items())]
         seidel = self.method == GAUSS_SEIDEL
         if seidel:
             by_source: list[list] = [[] for _ in slaves]
@@ -325,15 +331,15 @@ class Master:
                         steppers[who](t, h)
                     for who in slave_range:
                         outs[who] = getters[who]()
-                    for src, who, pos, dst, setter in groups:
-                        o = outs[src]
-                        vals = [o[p] for p in pos]
+                    # one set_inputs per destination: every connected input in one batch
+                    for who, pairs, dst, setter in inbound:
+                        vals = [outs[src][p] for src, p in pairs]
                         m = mods[who]
                         if m:
                             vals = _modified(m, dst, vals)
                         setter(dst, vals)
             except Exception as e:  # noqa: BLE001 - any slave failure ends the run as 'failed'
-                err = SlaveError(slaves[who].name, t, _text(e))
+                err = e if isinstance(e, SlaveError) else SlaveError(slaves[who].name, t, _text(e))
                 return RunResult("failed", k, t, error=err)
             k1 = k + 1
             t1 = t_next

@@ -19,8 +19,8 @@ from typing import Any, Iterable, Sequence
 
 from .master import Observer, RunInfo, RunResult
 
-__all__ = ["Recorder", "VehicleLost", "Summary", "write_csv", "write_summary", "fault_of",
-           "fault_intervals", "gust_intervals", "STATE_OUTPUTS"]
+__all__ = ["Progress", "Recorder", "VehicleLost", "Summary", "write_csv", "write_summary",
+           "fault_of", "fault_intervals", "gust_intervals", "STATE_OUTPUTS"]
 
 #: the plant outputs that form the measured state (eq. 31): Euler angles, position, their rates
 STATE_OUTPUTS = tuple(f"{b}[{i}]" for b in ("eta", "pos", "eta_dot", "vel") for i in (1, 2, 3))
@@ -125,6 +125,38 @@ class Recorder(Observer):
         else:
             for r in range(self._n):
                 yield [times[r], *self._rows[r]]
+
+
+class Progress(Observer):
+    """A one-line progress bar on a terminal stream (stderr), redrawn every ``every`` steps."""
+
+    def __init__(self, stream=None, every: int = 250, width: int = 30):
+        import sys
+
+        self.stream = stream or sys.stderr
+        self.every = every
+        self.width = width
+
+    def start(self, info) -> None:
+        self.n = max(1, info.n_steps)
+        self.t_end = info.start_time + info.n_steps * info.step_size
+        self._draw(0, info.start_time)
+
+    def _draw(self, k: int, t: float) -> None:
+        done = int(self.width * k / self.n)
+        bar = "#" * done + "." * (self.width - done)
+        self.stream.write(f"\r[{bar}] {100 * k / self.n:5.1f} %  t = {t:7.3f} / {self.t_end:g} s")
+        self.stream.flush()
+
+    def observe(self, k, t, outputs):
+        if k % self.every == 0:
+            self._draw(k, t)
+        return None
+
+    def finish(self, result) -> None:
+        self._draw(result.steps, result.stop_time)
+        self.stream.write("\n")
+        self.stream.flush()
 
 
 def write_csv(recorder: Recorder, path: str | Path) -> Path:

@@ -301,6 +301,10 @@ def _events(file: Path, data: dict, classes: dict[str, type], end: float,
                 value = int(value)
             else:
                 value = float(value)
+            var = inputs[variable]
+            if action == "override" and not var.lo <= value <= var.hi:
+                raise InputFileError(file, f"{where}.value", value,
+                                     f"within [{var.lo:g}, {var.hi:g}] ({model}.{variable})")
         out.append(Event(n, float(t), k, model, variable, action, value))
     return out
 

@@ -149,6 +149,8 @@ class InProcessSlave(Slave):
         return list(self.component.y)
 
     def do_step(self, t: float, dt: float) -> None:
+        """Refuses non-finite and out-of-range inputs (as the FMUs do), then steps."""
+        self.component.check_inputs()
         self.component.step(t, dt)
 
     def terminate(self) -> None:

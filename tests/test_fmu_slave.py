@@ -27,7 +27,7 @@ class Decay(Component):
     """x' = -k x + u, integrated exactly over each step."""
 
     NAME = "decay"
-    INPUTS = (Var("u", "m/s", "inflow"),)
+    INPUTS = (Var("u", "m/s", "inflow", lo=-5.0, hi=5.0),)
     OUTPUTS = (Var("x", "m", "value"), Var("steps", "", "steps taken", "Integer", 0))
 
     @classmethod
@@ -63,7 +63,6 @@ class Decay(Component):
 class DecaySlave(ComponentSlave):
     component = "decay"
     components_package = "quadfdi.components"
-    input_ranges = {"u": (-5.0, 5.0)}
 
     def _component_class(self):
         return Decay

@@ -191,7 +191,7 @@ def test_a_failed_step_names_the_slave_and_time(system, tmp_path):
     path.write_text(json.dumps({
         "end": 0.05, "stepSize": 0.001,
         "events": [{"time": 0.01, "model": "plant", "variable": "alpha[2]",
-                    "action": "override", "value": 1.5}]}))  # the plant FMU allows [0, 1]
+                    "action": "bias", "value": 1.5}]}))  # the plant allows [0, 1]
     with pytest.raises(SlaveError) as e:
         run_libcosim(folder, path)
     assert e.value.slave == "plant" and e.value.time == pytest.approx(0.01)

@@ -112,3 +112,29 @@ def test_csv_has_time_then_columns_and_integers(tmp_path):
     assert len(lines) == 1 + 11
     with pytest.raises(KeyError, match="plant.nope"):
         Recorder(["plant.nope"]).start(INFO)
+
+
+def test_progress_bar_draws_and_ends_the_line():
+    import io
+
+    from quadfdi.orchestrator.master import RunInfo, RunResult
+    from quadfdi.orchestrator.observers import Progress
+
+    buf = io.StringIO()
+    p = Progress(stream=buf, every=5)
+    p.start(RunInfo(("a",), (("x",),), (("Real",),), 0.1, 0.0, 10))
+    for k in range(1, 11):
+        p.observe(k, k * 0.1, [[0.0]])
+    p.finish(RunResult("completed", 10, 1.0))
+    text = buf.getvalue()
+    assert text.count("\r") == 4  # start, k = 5, k = 10, finish
+    assert "100.0 %" in text and text.endswith("\n")
+
+
+def test_no_progress_bar_when_not_a_terminal(tmp_path, capsys):
+    from mocks import OPEN_LOOP, write_scenario
+    from quadfdi.orchestrator.engine import run_scenario
+
+    path = write_scenario(tmp_path, "s.json", system=str(OPEN_LOOP), end=0.05, stepSize=0.001)
+    run_scenario(path, quiet=False, plots=False)
+    assert "[#" not in capsys.readouterr().err

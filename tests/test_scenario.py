@@ -34,6 +34,7 @@ EXPECTED = {
     "step_not_dividing.json": ("stepSize", 0.003),
     "zero_end.json": ("end", 0),
     "non_numeric_value.json": ("events[0].value", "one"),
+    "value_out_of_range.json": ("events[0].value", 1.5),
     "missing_value.json": ("events[0].value", None),
     "unknown_parameter.json": ("parameters['plant.mass_body']", "plant.mass_body"),
     "unknown_parameter_model.json": ("parameters['rotor.m_body']", "rotor.m_body"),
