@@ -195,7 +195,14 @@ class FaultDetector(Component):
         if not _design and not any(v for row in p.L for v in row):
             raise ParameterError("L", "all zero", "the gain from `quadfdi design`", self.NAME)
         self._Ls = _sparse(p.L)
-        self._Xis = _sparse(p.Xi)
+        # only the rate rows of Xi x_bar enter eq. (42): B(x) Lambda has no angle/position rows
+        self._Xis = tuple(e for e in _sparse(p.Xi) if e[0] >= 6)
+        self._J = (p.J_x, p.J_y, p.J_z)
+        self._inv_m = 1.0 / p.mass
+        self._ip_kf = p.I_rotor / math.sqrt(p.k_f)
+        self._rotor_k = tuple(((-1.0, 1.0, 1.0, -1.0)[i] * p.l_w / p.J_x,
+                               (1.0, 1.0, -1.0, -1.0)[i] * p.l_l / p.J_y,
+                               YAW_SIGN[i] * p.mu / p.J_z) for i in range(4))
         self._mon = tuple(i for i in range(12) if p.monitor[i])
         self._dt = None
         self.reset()
@@ -278,6 +285,41 @@ class FaultDetector(Component):
             "a": [_Window(n2, 0.0) for _ in range(4)],
         }
 
+    def _rates(self, xh, bx, w, h_rot):
+        """Rows 7..12 of A x_hat + h(x_hat) + B(x) Lambda w (eqs. 32, 33, 40) for rotor forces
+        ``w`` (N); ``bx`` is the measured state's (sin phi, cos phi, cos theta, tan theta, body
+        z axis). The same terms as :meth:`model_derivative`, written for the 1 ms loop."""
+        p = self.params
+        jx, jy, jz = self._J
+        sp, cp, ct, tt, zx, zy, zz = bx
+        w1, w2, w3, w4 = w
+        # B(x) Lambda w: the torque through H(x) J^-1, the thrust along the body axis
+        a = (w2 + w3 - w1 - w4) * p.l_w / jx
+        b = (w1 + w2 - w3 - w4) * p.l_l / jy
+        c = (w2 - w1 + w4 - w3) * p.mu / jz
+        sb = sp * b + cp * c
+        thrust = (w1 + w2 + w3 + w4) * self._inv_m
+        # h(x_hat): H_dot omega - H J^-1 (P + D_eta omega), gravity and drag
+        phi, theta = xh[0], xh[1]
+        phid, thetad, psid = xh[6], xh[7], xh[8]
+        hsp, hcp = math.sin(phi), math.cos(phi)
+        hst, hct = math.sin(theta), math.cos(theta)
+        htt = hst / hct
+        pr = phid - hst * psid
+        qr = hcp * thetad + hsp * hct * psid
+        rr = -hsp * thetad + hcp * hct * psid
+        e = -(qr * rr * (jz - jy) + qr * h_rot + p.drag_pq * pr) / jx
+        f = -(pr * rr * (jx - jz) - pr * h_rot + p.drag_pq * qr) / jy
+        g = -(pr * qr * (jy - jx) + p.drag_r * rr) / jz
+        hb = hsp * f + hcp * g
+        inv_m = self._inv_m
+        return [phid * thetad * htt + thetad * psid / hct + e + hb * htt + a + sb * tt,
+                -phid * psid * hct + hcp * f - hsp * g + cp * b - sp * c,
+                phid * thetad / hct + thetad * psid * htt + hb / hct + sb / ct,
+                -p.drag_xy * xh[9] * inv_m - thrust * zx,
+                -p.drag_xy * xh[10] * inv_m - thrust * zy,
+                p.g - p.drag_z * xh[11] * inv_m - thrust * zz]
+
     def _observe(self, xh, x, dxm, dt):
         """One update of an observer: model derivative plus L (y - y_hat), second order in dt."""
         e = [a - b for a, b in zip(x, xh)]
@@ -312,27 +354,36 @@ class FaultDetector(Component):
             else:
                 self.F[i] = c
                 fmean.append(c)
-        cols = self._columns(x)
-        # observer 1, eq. (33)
-        h1 = self._h_rates(self.xh1, fmean)
-        d1 = list(self.xh1[6:12]) + list(h1)
-        # observer 2, eq. (40)
-        h2 = self._h_rates(self.xh2, fmean)
-        d2 = list(self.xh2[6:12]) + list(h2)
-        for c, f, a in zip(cols, fmean, self.alpha):
-            w2 = (1.0 - a) * f
-            for k in range(6):
-                d1[6 + k] += c[k] * f
-                d2[6 + k] += c[k] * w2
-        # eq. (42) with the sign that makes eq. (43) hold; estimates projected onto [0, 1]
+        # B(x) of eq. (32) at the measurement: its trigonometry once for both observers
+        sp, cp = math.sin(x[0]), math.cos(x[0])
+        ct = math.cos(x[1])
+        tt = math.sin(x[1]) / ct
+        zx, zy, zz = body_z_axis(x[0], x[1], x[2])
+        bx = (sp, cp, ct, tt, zx, zy, zz)
+        h_rot = 0.0
+        for i in range(4):
+            h_rot -= YAW_SIGN[i] * self._ip_kf * math.sqrt(max(fmean[i], 0.0))
+        # observer 1, eq. (33), and observer 2, eq. (40)
+        w2 = [(1.0 - a) * f for a, f in zip(self.alpha, fmean)]
+        d1 = self.xh1[6:12] + self._rates(self.xh1, bx, fmean, h_rot)
+        d2 = self.xh2[6:12] + self._rates(self.xh2, bx, w2, h_rot)
+        # eq. (42) with the sign that makes eq. (43) hold; estimates projected onto [0, 1].
+        # grad_i = c_i . (Xi x_bar)_rates, c_i the rotor's column of B(x) Lambda:
+        # H (s_x l_w / J_x, s_y l_l / J_y, sigma mu / J_z) on the Euler rows, -z/m on velocity
         xbar = [a - b for a, b in zip(x, self.xh2)]
-        xi_x = [0.0] * 12
+        xi = [0.0] * 12
         for i, j, v in self._Xis:
-            xi_x[i] += v * xbar[j]
+            xi[i] += v * xbar[j]
+        g0 = xi[6]
+        g1 = sp * tt * xi[6] + cp * xi[7] + sp / ct * xi[8]
+        g2 = cp * tt * xi[6] - sp * xi[7] + cp / ct * xi[8]
+        gv = -(zx * xi[9] + zy * xi[10] + zz * xi[11]) * self._inv_m
+        gain = dt * p.rho_alpha
+        fn = p.f_norm
         alpha = []
-        for c, f, a in zip(cols, fmean, self.alpha):
-            grad = sum(c[k] * xi_x[6 + k] for k in range(6))
-            a = a - dt * p.rho_alpha * f / (1.0 + (f / p.f_norm) ** 2) * grad
+        for (ka, kb, kc), f, a in zip(self._rotor_k, fmean, self.alpha):
+            grad = ka * g0 + kb * g1 + kc * g2 + gv
+            a = a - gain * f / (1.0 + (f / fn) ** 2) * grad
             alpha.append(0.0 if a < 0.0 else (1.0 if a > 1.0 else a))
         # residues and decision at t (measurement and estimate of the same instant), then update
         self._decide(dt, [a - b for a, b in zip(x, self.xh1)])

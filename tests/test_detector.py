@@ -126,3 +126,25 @@ def test_state_round_trip():
         for k in range(30, 60):
             d.step(k * DT, DT)
     assert det.y == other.y
+
+
+def test_loop_form_of_the_model_matches_model_derivative():
+    """The 1 ms loop's derivative (_rates) equals model_derivative built from the shared helpers."""
+    import math
+    import random
+
+    from quadfdi.components.rigidbody import YAW_SIGN, body_z_axis
+
+    det = FaultDetector()
+    rng = random.Random(5)
+    for _ in range(50):
+        x = [rng.uniform(-0.7, 0.7) for _ in range(3)] + [rng.uniform(-3, 3) for _ in range(9)]
+        xh = [v + rng.uniform(-0.05, 0.05) for v in x]
+        f = [rng.uniform(0, 6) for _ in range(4)]
+        a = [rng.uniform(0, 1) for _ in range(4)]
+        w = [(1 - ai) * fi for ai, fi in zip(a, f)]
+        ct = math.cos(x[1])
+        bx = (math.sin(x[0]), math.cos(x[0]), ct, math.sin(x[1]) / ct, *body_z_axis(*x[:3]))
+        h = -sum(YAW_SIGN[i] * det._ip_kf * math.sqrt(f[i]) for i in range(4))
+        fast = xh[6:12] + det._rates(xh, bx, w, h)
+        assert fast == pytest.approx(det.model_derivative(xh, x, f, a), rel=1e-12, abs=1e-12)
