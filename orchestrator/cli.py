@@ -174,7 +174,7 @@ def _sweep_parser(sub) -> None:
     p.add_argument("--out", type=Path, default=None,
                    help="campaign folder (default: results/<spec stem>)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="local worker processes (default: one per core)")
+                   help="local worker processes (default: one per core; not used with --scheduler)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run on the Dask distributed cluster at ADDRESS (tcp://HOST:PORT)")
     p.add_argument("--engine", choices=ENGINES, default="inprocess",

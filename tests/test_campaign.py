@@ -1,0 +1,418 @@
+"""Campaigns (``quadfdi sweep``): the spec's checks, case generation, the results table, and that
+nothing is lost: 1 vs 2 workers give the same table, a worker that dies has its case rerun, a
+failing case becomes a row, an interrupted campaign resumes, a Dask cluster gives the same
+table as the local pool."""
+from __future__ import annotations
+
+import functools
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from quadfdi.orchestrator.campaign import (SUMMARY_COLUMNS, TIMING_COLUMNS, load_spec,
+                                           read_progress, read_table, run_campaign, summary_row)
+from quadfdi.orchestrator.campaign_report import format_summary, tradeoff
+from quadfdi.orchestrator.cli import main
+from quadfdi.orchestrator.errors import InputFileError
+
+ROOT = Path(__file__).resolve().parents[1]
+NOMINAL = ROOT / "ssp" / "scenarios" / "square_nominal.json"
+VENV_BIN = Path(sys.executable).parent
+
+#: 6 short cases: losses of rotors 1 and 2 at 50 % and 100 % at 1 s, two fault-free gusts
+SPEC = {
+    "description": "test sweep",
+    "base": str(NOMINAL),
+    "seed": 11,
+    "end": 2.5,
+    "blocks": [
+        {"name": "faults", "grid": {"fault.rotor": [1, 2], "fault.loe": [0.5, 1.0]},
+         "fixed": {"fault.time": 1.0}},
+        {"name": "gusts",
+         "random": {"n": 2, "factors": {"gust.time": {"uniform": [0.5, 1.5]},
+                                        "gust.direction": {"uniform": [0, 360]}}},
+         "fixed": {"gust.duration": 0.5, "gust.force": 2.0, "gust.moment": 0.15}},
+    ],
+}
+
+
+def _spec(tmp_path: Path, name: str = "spec.json", **changes) -> Path:
+    data = {k: v for k, v in {**SPEC, **changes}.items() if v is not None}
+    path = tmp_path / name
+    path.write_text(json.dumps(data), encoding="utf-8")
+    return path
+
+
+def _table(rows):
+    """The rows without the columns that change from run to run."""
+    return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in rows]
+
+
+# ------------------------------------------------------------------------------ spec and cases
+
+def test_cases_are_generated_deterministically(tmp_path):
+    spec = load_spec(_spec(tmp_path))
+    again = load_spec(_spec(tmp_path))
+    assert [c.scenario for c in spec.cases] == [c.scenario for c in again.cases]
+    assert [c.id for c in spec.cases] == [f"c{i:04d}" for i in range(6)]
+    assert [c.block for c in spec.cases] == ["faults"] * 4 + ["gusts"] * 2
+    # the grid: the last factor varies fastest
+    assert [(c.factors["fault.rotor"], c.factors["fault.loe"]) for c in spec.cases[:4]] == \
+        [(1, 0.5), (1, 1.0), (2, 0.5), (2, 1.0)]
+    seeds = [c.seed for c in spec.cases]
+    assert len(set(seeds)) == 6 and all(c.scenario["seed"] == c.seed for c in spec.cases)
+    assert [c.seed for c in load_spec(_spec(tmp_path, seed=12)).cases] != seeds
+    fault = spec.cases[1].scenario["events"]
+    assert fault == [{"time": 1.0, "model": "plant", "variable": "alpha[1]",
+                      "action": "override", "value": 1.0}]
+    # a gust: overrides at t0 on force and moment (x, y by direction), resets at t0 + duration
+    g = spec.cases[4]
+    t0, d = g.factors["gust.time"], g.factors["gust.direction"]
+    assert 0.5 <= t0 <= 1.5 and t0 == round(t0, 3) and 0 <= d <= 360
+    evs = g.scenario["events"]
+    import math
+    over = {e["variable"]: e["value"] for e in evs if e["action"] == "override"}
+    assert over["wind_force[1]"] == pytest.approx(2.0 * math.cos(math.radians(d)))
+    assert over["wind_force[2]"] == pytest.approx(2.0 * math.sin(math.radians(d)))
+    assert over["wind_moment[1]"] == pytest.approx(0.15 * math.cos(math.radians(d)))
+    assert all(e["time"] == t0 for e in evs if e["action"] == "override")
+    assert {e["variable"] for e in evs if e["action"] == "reset"} == set(over)
+    assert all(e["time"] == round(t0 + 0.5, 9) for e in evs if e["action"] == "reset")
+    assert g.factors["fault.rotor"] is None  # the fault columns: none in a fault-free flight
+    assert spec.factor_names[:3] == ("fault.rotor", "fault.time", "fault.loe")
+
+
+def test_parameter_factors_and_paired_draws(tmp_path):
+    path = _spec(tmp_path, blocks=None, grid={"detector.isolation_threshold": [0.5, 0.9],
+                                              "plant.pos0[1]": [0.0, 0.1]},
+                 random={"n": 2, "paired": True,
+                         "factors": {"plant.m_body": {"normal": [0.68, 0.01]}}})
+    spec = load_spec(path)
+    assert len(spec.cases) == 8
+    params = spec.cases[3].scenario["parameters"]
+    assert params["detector.isolation_threshold"] == 0.5 and params["plant.pos0[1]"] == 0.1
+    # paired: every grid point sees the same two draws
+    masses = [c.factors["plant.m_body"] for c in spec.cases]
+    assert masses[0::2] == [masses[0]] * 4 and masses[1::2] == [masses[1]] * 4
+    assert masses[0] != masses[1]
+
+
+@pytest.mark.parametrize("change, field, allowed", [
+    ({"bogus": 1}, "bogus", "one of the keys"),
+    ({"base": "missing.json"}, "base", "an existing scenario file"),
+    ({"seed": -1}, "seed", "an integer >= 0"),
+    ({"end": 2.0005}, "end", "a multiple of the base's stepSize"),
+    ({"blocks": None, "grid": {"fault.rotor": [1, 2]}}, "(top level)",
+     "fault.rotor, fault.time and fault.loe together (missing fault.time, fault.loe)"),
+    ({"blocks": None, "grid": {"plant.m_bogus": [1]}}, "grid['plant.m_bogus']",
+     "a parameter of plant"),
+    ({"blocks": None, "grid": {"nothing.x": [1]}}, "grid['nothing.x']",
+     "a parameter component.name of one of the components"),
+    ({"blocks": None, "grid": {"plant.m_body": [0.7, -1.0]}}, "grid['plant.m_body']",
+     "plant.m_body within (0, inf]"),
+    ({"blocks": None, "grid": {"fault.rotor": [5], "fault.time": [1.0], "fault.loe": [1.0]}},
+     "grid['fault.rotor']", "a rotor 1..4, or 0 for no fault"),
+    ({"blocks": None, "grid": {"fault.loe": {"linspace": [0, 1]}}}, "grid['fault.loe'].linspace",
+     "[first, last, count]"),
+    ({"blocks": None, "random": {"n": 2, "factors": {"gust.time": {"beta": [1, 2]}}}},
+     "random.factors['gust.time']", '{"uniform": [lo, hi]}'),
+    ({"blocks": None, "grid": {"gust.speed": [1]}}, "grid['gust.speed']", "one of gust.time"),
+    ({"blocks": [{"name": "a", "grid": {"plant.m_body": [0.7]},
+                  "fixed": {"plant.m_body": 0.7}}]}, "blocks[0].fixed['plant.m_body']",
+     "a factor that is not also in grid"),
+])
+def test_bad_specs_name_the_field(tmp_path, change, field, allowed):
+    data = {**SPEC, **change}
+    data = {k: v for k, v in data.items() if v is not None}
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(InputFileError) as e:
+        load_spec(path)
+    assert e.value.file == str(path) and e.value.field == field, str(e.value)
+    assert allowed in e.value.allowed, str(e.value)
+
+
+def test_cli_bad_spec_exits_2_with_one_line(tmp_path, capsys):
+    path = tmp_path / "bad.yaml"
+    path.write_text("base: x.json\nseed: oops\n")
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "Traceback" not in err[0]
+    assert err[0].startswith("quadfdi sweep: error: ") and "seed = 'oops'" in err[0]
+    assert main(["sweep", str(tmp_path / "none.json")]) == 2
+    assert "an existing sweep spec file" in capsys.readouterr().err
+
+
+def test_summary_row_false_alarm_times():
+    s = {"status": "completed", "stop_time": 10.0, "fault": {"onset": 5.0, "rotor": 2,
+                                                             "severity": 1.0},
+         "detection": {"time": 5.02, "delay": 0.02, "rotor": 3},
+         "alarms": [[1.0, 1.5], [4.5, None]],
+         "tracking": {"rms": 0.1, "max": 1.0, "final": 0.01, "max_after_fault": 1.0},
+         "spin_rate": {"final": 40.0, "mean_last_2s": 40.5}}
+    row = summary_row(s)
+    assert row["false_alarm_time"] == 1.0 and row["alarm_time_after_fault"] == 5.0
+    assert row["detected"] == 1 and row["isolation_correct"] == 0 and row["n_alarms"] == 2
+    assert row["spin_rate"] == 40.5
+    free = summary_row({**s, "fault": None, "detection": None})
+    assert free["false_alarm_time"] == 6.0 and free["alarm_time_after_fault"] is None
+    assert free["detected"] is None
+    assert set(row) == set(SUMMARY_COLUMNS)
+
+
+def test_report_tradeoff_and_summary():
+    rows = [{"case": f"c{i}", "status": "completed", "fault.rotor": 2 if i % 2 else None,
+             "fault.time": 1.0 if i % 2 else None, "fault.loe": 1.0 if i % 2 else None,
+             "detector.threshold1": th, "detected": (i % 4 == 1) if i % 2 else None,
+             "detection_delay": 0.02 if i % 4 == 1 else None,
+             "false_alarm_time": 0.5 if (th > 0.5 and i % 2 == 0) else 0.0}
+            for i, th in enumerate([0.3, 0.3, 0.3, 0.3, 0.7, 0.7, 0.7, 0.7])]
+    rows[4]["status"] = "crashed"
+    assert tradeoff(rows, "detector.threshold1") == [(0.3, 0.5, 0.0, 0.0, 4),
+                                                     (0.7, 0.5, 0.5, 0.25, 4)]
+    text = format_summary(rows, "t")
+    assert "faulty flights 4: detected 2 (50 %)" in text
+    assert "trade-off detector.threshold1 (detection / false alarms / lost before a fault): " \
+        "0.3: 50 % / 0 % / 0 %; 0.7: 50 % / 50 % / 25 %" in text
+
+
+def test_progress_bar_only_on_a_terminal():
+    import io
+
+    from quadfdi.orchestrator.campaign import _Bar
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    s = Tty()
+    bar = _Bar(4, 1, True, s)
+    bar.update({"status": "completed"})
+    bar.close()
+    assert "2/4 cases" in s.getvalue() and s.getvalue().endswith("\n")
+    s = Tty()
+    _Bar(4, 0, False, s).update({"status": "failed"})  # --quiet
+    assert s.getvalue() == ""
+    s = io.StringIO()  # not a terminal
+    _Bar(4, 0, True, s).update({"status": "completed"})
+    assert s.getvalue() == ""
+
+
+# ---------------------------------------------------------------------------------- running
+
+@pytest.fixture(scope="module")
+def local_runs(tmp_path_factory):
+    """The test spec on 1 and on 2 local workers."""
+    d = tmp_path_factory.mktemp("campaign")
+    spec = _spec(d)
+    one = run_campaign(spec, d / "one", workers=1, quiet=True)
+    two = run_campaign(spec, d / "two", workers=2, quiet=True)
+    return spec, one, two
+
+
+@pytest.mark.slow
+def test_one_and_two_workers_give_the_same_table(local_runs):
+    spec, one, two = local_runs
+    assert _table(one.rows) == _table(two.rows)
+    assert [r["case"] for r in one.rows] == [f"c{i:04d}" for i in range(6)]
+    by = {r["case"]: r for r in one.rows}
+    assert all(r["status"] == "completed" for r in one.rows)
+    # total losses are detected on the right rotor within 50 ms; 50 % is not isolated
+    for cid, rotor in (("c0001", 1), ("c0003", 2)):
+        assert by[cid]["detected"] == 1 and by[cid]["detection_rotor"] == rotor
+        assert 0 < by[cid]["detection_delay"] < 0.05 and by[cid]["isolation_correct"] == 1
+        assert by[cid]["tracking_max_after_fault"] > 0.5 and by[cid]["false_alarm_time"] == 0
+    assert by["c0000"]["detected"] == 0 and by["c0000"]["detection_delay"] is None
+    # the sharp 2 N gusts raise alarms in the fault-free flights
+    assert by["c0004"]["detected"] is None and by["c0004"]["false_alarm_time"] > 0
+    # the files: the table as CSV and Parquet, each case's scenario, the report
+    out = one.out
+    assert _table(read_table(out / "results.csv")) == _table(one.rows)
+    import pyarrow.parquet as pq
+
+    pt = pq.read_table(out / "results.parquet").to_pylist()
+    assert [r["case"] for r in pt] == [r["case"] for r in one.rows]
+    assert pt[1]["detection_delay"] == by["c0001"]["detection_delay"]
+    assert sorted(p.name for p in (out / "cases").iterdir()) == \
+        [f"c{i:04d}.json" for i in range(6)]
+    names = {p.name for p in out.iterdir()}
+    assert {"detection_delay.png", "detection_rate.png", "false_alarms.png",
+            "tracking_after_fault.png", "summary.txt", "progress.jsonl"} <= names
+    assert "faulty flights 4: detected 2 (50 %)" in (out / "summary.txt").read_text()
+    # a case file reruns on its own to the same summary
+    from quadfdi.orchestrator.engine import run_scenario
+
+    again = summary_row(run_scenario(out / "cases" / "c0003.json", quiet=True, plots=False))
+    assert {k: v for k, v in again.items() if k != "wall_time"} == \
+        {k: by["c0003"][k] for k in SUMMARY_COLUMNS if k != "wall_time"}
+
+
+@pytest.mark.slow
+def test_same_spec_in_a_finished_folder_reruns_nothing(local_runs):
+    spec, one, _ = local_runs
+    again = run_campaign(spec, one.out, workers=1, quiet=True, report=False)
+    assert again.ran == 0 and again.skipped == 6
+    assert again.rows == one.rows  # wall times too: the rows are the recorded ones
+
+
+def die_once(target: str, flag: str, task: dict) -> None:
+    """A test hook: the worker running ``target`` dies (once, marked by the file ``flag``)."""
+    if task["case"] == target and not os.path.exists(flag):
+        Path(flag).write_text("died\n")
+        os._exit(7)
+
+
+def fail_case(target: str, task: dict) -> None:
+    if task["case"] == target:
+        raise RuntimeError("boom in a test hook")
+
+
+def record_run(folder: str, task: dict) -> None:
+    Path(folder, task["case"]).write_text(str(os.getpid()))
+
+
+def _chain(task, fns=()):
+    for f in fns:
+        f(task)
+
+
+@pytest.mark.slow
+def test_dying_worker_and_failing_case(tmp_path, local_runs):
+    _, one, _ = local_runs
+    flag = tmp_path / "died"
+    hook = functools.partial(_chain, fns=(functools.partial(die_once, "c0001", str(flag)),
+                                          functools.partial(fail_case, "c0005")))
+    res = run_campaign(_spec(tmp_path), tmp_path / "out", workers=2, quiet=True,
+                       case_hook=hook)
+    assert flag.exists()  # the worker did die
+    assert [r["case"] for r in res.rows] == [f"c{i:04d}" for i in range(6)]
+    by = {r["case"]: r for r in res.rows}
+    assert by["c0005"]["status"] == "failed"
+    assert by["c0005"]["error"] == "RuntimeError: boom in a test hook"
+    good = [r for r in _table(res.rows) if r["case"] != "c0005"]
+    assert good == [r for r in _table(one.rows) if r["case"] != "c0005"]
+    progress = [json.loads(x) for x in (tmp_path / "out" / "progress.jsonl").read_text()
+                .splitlines()]
+    assert sorted(p["case"] for p in progress) == [f"c{i:04d}" for i in range(6)]
+    assert {p["case"]: p["attempts"] for p in progress}["c0001"] == 2
+    # the CLI's exit code for a campaign with a failed case is 1 (rerun: nothing runs again)
+    assert main(["sweep", str(_spec(tmp_path)), "--out", str(tmp_path / "out"),
+                 "--quiet", "--workers", "1"]) == 1
+
+
+@pytest.mark.slow
+def test_interrupted_campaign_resumes(tmp_path, local_runs):
+    _, one, _ = local_runs
+    spec = _spec(tmp_path)
+    out = tmp_path / "out"
+    progress = out / "progress.jsonl"
+    proc = subprocess.Popen([sys.executable, "-m", "quadfdi.orchestrator.cli", "sweep", str(spec),
+                             "--out", str(out), "--workers", "1", "--quiet"],
+                            start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and proc.poll() is None:
+            if progress.is_file() and len(progress.read_text().splitlines()) >= 2:
+                break
+            time.sleep(0.02)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)  # the CLI and its pool worker
+        proc.wait(timeout=30)
+    first = read_progress(progress)
+    assert 2 <= len(first) < 6, "the campaign should have been stopped part way"
+    ran = tmp_path / "ran"
+    ran.mkdir()
+    res = run_campaign(spec, out, workers=1, quiet=True,
+                       case_hook=functools.partial(record_run, str(ran)))
+    rerun = {p.name for p in ran.iterdir()}
+    assert rerun == {f"c{i:04d}" for i in range(6)} - set(first)  # finished ones not rerun
+    assert res.ran == len(rerun) and res.skipped == len(first)
+    lines = [json.loads(x) for x in progress.read_text().splitlines() if x.strip()]
+    assert sorted(x["case"] for x in lines) == [f"c{i:04d}" for i in range(6)]  # each once
+    assert _table(res.rows) == _table(one.rows)
+
+
+# ------------------------------------------------------------------------------------- Dask
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        try:
+            os.killpg(proc.pid, signal.SIGTERM)
+        except ProcessLookupError:
+            pass
+        try:
+            proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=15)
+
+
+@pytest.fixture
+def dask_cluster(tmp_path):
+    """A Dask scheduler and two single-threaded workers on 127.0.0.1, stopped afterwards."""
+    pytest.importorskip("distributed")
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    dask = str(VENV_BIN / "dask")
+    env = dict(os.environ)
+    procs = []
+    logs = []
+
+    def start(args, name):
+        log = (tmp_path / f"{name}.log").open("w")
+        logs.append(log)
+        procs.append(subprocess.Popen([dask, *args], stdout=log, stderr=subprocess.STDOUT,
+                                      start_new_session=True, env=env, cwd=tmp_path))
+
+    try:
+        start(["scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+              "scheduler")
+        for i in (1, 2):
+            start(["worker", address, "--host", "127.0.0.1", "--nworkers", "1", "--nthreads",
+                   "1", "--no-dashboard", "--death-timeout", "60", "--local-directory",
+                   str(tmp_path / f"w{i}"), "--name", f"w{i}"], f"worker{i}")
+        from dask.distributed import Client
+
+        with Client(address, timeout=60) as client:
+            client.wait_for_workers(2, timeout=90)
+        yield address
+    finally:
+        for p in reversed(procs):
+            _stop(p)
+        for log in logs:
+            log.close()
+
+
+@pytest.mark.slow
+def test_dask_cluster_gives_the_same_table(tmp_path, local_runs, dask_cluster):
+    _, one, _ = local_runs
+    res = run_campaign(_spec(tmp_path), tmp_path / "out", scheduler=dask_cluster, quiet=True)
+    assert _table(res.rows) == _table(one.rows)
+    pids = {json.loads(x)["pid"] for x in (tmp_path / "out" / "progress.jsonl").read_text()
+            .splitlines()}
+    assert len(pids) == 2  # both workers took cases
+
+
+def test_unreachable_scheduler_is_an_input_error(tmp_path, capsys):
+    port = _free_port()  # nothing listens there
+    spec = _spec(tmp_path)
+    code = main(["sweep", str(spec), "--out", str(tmp_path / "out"), "--quiet",
+                 "--scheduler", f"tcp://127.0.0.1:{port}"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "cannot connect to the Dask scheduler" in err and "Traceback" not in err
