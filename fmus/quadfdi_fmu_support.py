@@ -178,43 +178,42 @@ class ComponentSlave(Fmi2Slave):
     # comprehension instead of pythonfmu's per-variable getter/setter calls (half of an FMU's
     # cost at 1 ms). Anything else (parameters, initialization, a wrong type) takes the
     # general path of pythonfmu, which also reports errors.
-    def get_real(self, vrs):
+    def _fast_get(self, vrs, cast):
+        """Outputs while stepping, or None for anything the general path must handle."""
         if self._phase == _STEPPING:
             y, ix = self._c.y, self._out_ix
             try:
-                return [float(y[ix[vr]]) for vr in vrs]
+                return [cast(y[ix[vr]]) for vr in vrs]
             except KeyError:
                 pass
-        return super().get_real(vrs)
+        return None
+
+    def _fast_set(self, vrs, values) -> bool:
+        """Inputs while stepping; False when the general path must handle the call."""
+        ix = self._in_ix
+        if self._phase != _STEPPING or not all(vr in ix for vr in vrs):
+            return False
+        u = self._u
+        for vr, value in zip(vrs, values):
+            u[ix[vr]] = value
+        self._stale_outputs = True
+        return True
+
+    def get_real(self, vrs):
+        got = self._fast_get(vrs, float)
+        return got if got is not None else super().get_real(vrs)
 
     def get_integer(self, vrs):
-        if self._phase == _STEPPING:
-            y, ix = self._c.y, self._out_ix
-            try:
-                return [int(y[ix[vr]]) for vr in vrs]
-            except KeyError:
-                pass
-        return super().get_integer(vrs)
+        got = self._fast_get(vrs, int)
+        return got if got is not None else super().get_integer(vrs)
 
     def set_real(self, vrs, values):
-        ix = self._in_ix
-        if self._phase == _STEPPING and all(vr in ix for vr in vrs):
-            u = self._u
-            for vr, value in zip(vrs, values):
-                u[ix[vr]] = value
-            self._stale_outputs = True
-            return
-        super().set_real(vrs, values)
+        if not self._fast_set(vrs, values):
+            super().set_real(vrs, values)
 
     def set_integer(self, vrs, values):
-        ix = self._in_ix
-        if self._phase == _STEPPING and all(vr in ix for vr in vrs):
-            u = self._u
-            for vr, value in zip(vrs, values):
-                u[ix[vr]] = value
-            self._stale_outputs = True
-            return
-        super().set_integer(vrs, values)
+        if not self._fast_set(vrs, values):
+            super().set_integer(vrs, values)
 
     def _input_getter(self, i: int):
         return lambda: self._u[i]
