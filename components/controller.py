@@ -26,33 +26,16 @@ from dataclasses import dataclass
 import numpy as _np
 
 from .base import Component, ParameterError, Var, param, vector
-from .plant import HUMMINGBIRD
+from .plant import ModelParams
 from .rigidbody import YAW_SIGN, body_rates, body_z_axis, gyro, hdot_omega, mixer
 
 __all__ = ["ControllerParams", "Controller", "DEFAULT_CONTROLLER"]
 
-_J = HUMMINGBIRD.inertia
-
 
 @dataclass(frozen=True)
-class ControllerParams:
+class ControllerParams(ModelParams):
     """Model values the controller inverts (defaults: the plant's airframe) and its gains."""
 
-    mass: float = param(HUMMINGBIRD.mass, "kg", "total mass m", 0.0, lo_open=True)
-    J_x: float = param(_J[0], "kg.m2", "total inertia about body x", 0.0, lo_open=True)
-    J_y: float = param(_J[1], "kg.m2", "total inertia about body y", 0.0, lo_open=True)
-    J_z: float = param(_J[2], "kg.m2", "total inertia about body z", 0.0, lo_open=True)
-    l_w: float = param(HUMMINGBIRD.l_w, "m", "lateral rotor offset l_w", 0.0, lo_open=True)
-    l_l: float = param(HUMMINGBIRD.l_l, "m", "longitudinal rotor offset l_l", 0.0, lo_open=True)
-    mu: float = param(HUMMINGBIRD.mu, "m", "torque-to-thrust ratio mu", 0.0, lo_open=True)
-    f_max: float = param(HUMMINGBIRD.f_max, "N", "largest thrust of one rotor", 0.0, lo_open=True)
-    k_f: float = param(HUMMINGBIRD.k_f, "N/(rad/s)2", "thrust coefficient", 0.0, lo_open=True)
-    I_rotor: float = param(HUMMINGBIRD.I_rotor, "kg.m2", "propeller spin inertia", 0.0)
-    g: float = param(HUMMINGBIRD.g, "m/s2", "gravitational acceleration", 0.0)
-    drag_xy: float = param(HUMMINGBIRD.drag_x, "N.s/m", "translational drag, horizontal", 0.0)
-    drag_z: float = param(HUMMINGBIRD.drag_z, "N.s/m", "translational drag, vertical", 0.0)
-    drag_pq: float = param(HUMMINGBIRD.drag_p, "N.m.s/rad", "rotational damping, roll/pitch", 0.0)
-    drag_r: float = param(HUMMINGBIRD.drag_r, "N.m.s/rad", "rotational damping, yaw", 0.0)
     # outer loop, eqs. (11)-(16)
     lambda_xy: float = param(1.5, "1/s", "sliding-surface slope lambda_x = lambda_y", 0.0, lo_open=True)
     lambda_z: float = param(2.0, "1/s", "sliding-surface slope lambda_z", 0.0, lo_open=True)

@@ -23,7 +23,7 @@ import math
 from dataclasses import dataclass
 
 from .base import Component, InputError, ParameterError, Var, param, vector
-from .plant import HUMMINGBIRD
+from .plant import HUMMINGBIRD, ModelParams
 from .rigidbody import YAW_SIGN, body_rates, body_z_axis, gyro, h_times, hdot_omega
 
 try:
@@ -35,7 +35,6 @@ except ImportError:  # first design run: the gains module is being generated
 
 __all__ = ["DetectorParams", "FaultDetector", "DEFAULT_DETECTOR", "MONITORED", "decide"]
 
-_J = HUMMINGBIRD.inertia
 #: phi, theta, x, y, z (Table 2; the yaw residue is excluded, paper §5.1)
 MONITORED = (1, 1, 0, 1, 1, 1, 0, 0, 0, 0, 0, 0)
 _K_ANG = (1.0, 0.05, 0.0004)
@@ -47,26 +46,11 @@ def _table2(k: int) -> tuple:
 
 
 @dataclass(frozen=True)
-class DetectorParams:
+class DetectorParams(ModelParams):
     """Model values (defaults: the plant's airframe), observer gains and the decision tuning."""
 
-    mass: float = param(HUMMINGBIRD.mass, "kg", "total mass m", 0.0, lo_open=True)
-    J_x: float = param(_J[0], "kg.m2", "total inertia about body x", 0.0, lo_open=True)
-    J_y: float = param(_J[1], "kg.m2", "total inertia about body y", 0.0, lo_open=True)
-    J_z: float = param(_J[2], "kg.m2", "total inertia about body z", 0.0, lo_open=True)
-    l_w: float = param(HUMMINGBIRD.l_w, "m", "lateral rotor offset l_w", 0.0, lo_open=True)
-    l_l: float = param(HUMMINGBIRD.l_l, "m", "longitudinal rotor offset l_l", 0.0, lo_open=True)
-    mu: float = param(HUMMINGBIRD.mu, "m", "torque-to-thrust ratio mu", 0.0)
-    f_max: float = param(HUMMINGBIRD.f_max, "N", "largest thrust of one rotor", 0.0, lo_open=True)
-    k_f: float = param(HUMMINGBIRD.k_f, "N/(rad/s)2", "thrust coefficient", 0.0, lo_open=True)
-    I_rotor: float = param(HUMMINGBIRD.I_rotor, "kg.m2", "propeller spin inertia", 0.0)
-    g: float = param(HUMMINGBIRD.g, "m/s2", "gravitational acceleration", 0.0)
     tau_up: float = param(HUMMINGBIRD.tau_up, "s", "motor time constant, rising (0: none)", 0.0)
     tau_down: float = param(HUMMINGBIRD.tau_down, "s", "motor time constant, falling", 0.0)
-    drag_xy: float = param(HUMMINGBIRD.drag_x, "N.s/m", "translational drag, horizontal", 0.0)
-    drag_z: float = param(HUMMINGBIRD.drag_z, "N.s/m", "translational drag, vertical", 0.0)
-    drag_pq: float = param(HUMMINGBIRD.drag_p, "N.m.s/rad", "rotational damping, roll/pitch", 0.0)
-    drag_r: float = param(HUMMINGBIRD.drag_r, "N.m.s/rad", "rotational damping, yaw", 0.0)
     L: tuple = param(_L, "1/s", "observer gain L (12 x 12; from `quadfdi design`)", -1e7, 1e7)
     Xi: tuple = param(_XI, "", "Lyapunov matrix Xi of A_o (12 x 12; from `quadfdi design`)",
                       -1e7, 1e7)
