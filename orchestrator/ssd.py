@@ -272,7 +272,7 @@ def _load(found: Path, file: Any, folder: Path, archive: Path | None) -> SystemS
     version = root.get("version", "")
     if not version.startswith("1."):
         raise InputFileError(file, _where(root, "version"), version, "1.x (SSP 1.0)")
-    units = _units(file, root)
+    units = parse_units(file, root.find(_SSD + "Units"))
     system = root.find(_SSD + "System")
     if system is None:
         raise InputFileError(file, _where(root), "no ssd:System", "exactly one ssd:System")
@@ -288,23 +288,23 @@ def _load(found: Path, file: Any, folder: Path, archive: Path | None) -> SystemS
                            archive=archive)
 
 
-def _units(file: Path, root: etree._Element) -> dict:
+def parse_units(file: Any, block: etree._Element | None) -> dict:
+    """``{name: {base unit: exponent, factor, offset}}`` of an ``ssd:Units`` / ``ssv:Units``
+    block (None: no units declared)."""
     units: dict[str, dict] = {}
-    block = root.find(_SSD + "Units")
     if block is None:
         return units
     for u in block.findall(_SSC + "Unit"):
         name = u.get("name", "")
-        if name in units:
-            raise InputFileError(file, _where(u, "name"), name, "each unit declared once")
+        if not name or name in units:
+            raise InputFileError(file, where(u, "name"), name, "a unit name declared once")
         base = u.find(_SSC + "BaseUnit")
         exps: dict[str, float] = {}
-        if base is not None:
-            for k, v in base.attrib.items():
-                try:
-                    exps[k] = float(v) if k in ("factor", "offset") else int(v)
-                except ValueError:
-                    raise InputFileError(file, _where(base, k), v, "a number") from None
+        for k, v in (base.attrib.items() if base is not None else ()):
+            try:
+                exps[k] = float(v) if k in ("factor", "offset") else int(v)
+            except ValueError:
+                raise InputFileError(file, where(base, k), v, "a number") from None
         units[name] = exps
     return units
 

@@ -34,7 +34,7 @@ from lxml import etree
 
 from ..components.base import ParameterError, check_ranges, param_meta, param_values, with_values
 from .errors import InputFileError
-from .ssd import parse_xml, where
+from .ssd import parse_units, parse_xml, where
 
 __all__ = [
     "SSV_NS",
@@ -154,7 +154,7 @@ def parse_parameter_set(file: Any, root: etree._Element,
     version = root.get("version", "")
     if not re.fullmatch(r"1[.][0-9]+(-.*)?", version):
         raise InputFileError(file, where(root, "version"), version, "1.x (SSP 1.0)")
-    units = _units(file, root)
+    units = parse_units(file, root.find(_SSV + "Units"))
     known = {**(outer_units or {}), **units}
     block = root.find(_SSV + "Parameters")
     if block is None:
@@ -213,26 +213,6 @@ def _parameter(file: Any, el: etree._Element, name: str, units: dict) -> Paramet
             raise InputFileError(file, at, text, "true | false | 1 | 0")
         value = _BOOLEAN[text]
     return Parameter(name, kind, value, unit, el.sourceline)
-
-
-def _units(file: Any, root: etree._Element) -> dict:
-    units: dict[str, dict] = {}
-    block = root.find(_SSV + "Units")
-    if block is None:
-        return units
-    for u in block.findall(_SSC + "Unit"):
-        name = u.get("name", "")
-        if not name or name in units:
-            raise InputFileError(file, where(u, "name"), name, "a unit name declared once")
-        base = u.find(_SSC + "BaseUnit")
-        exps: dict[str, float] = {}
-        for k, v in (base.attrib.items() if base is not None else ()):
-            try:
-                exps[k] = float(v) if k in ("factor", "offset") else int(v)
-            except ValueError:
-                raise InputFileError(file, where(base, k), v, "a number") from None
-        units[name] = exps
-    return units
 
 
 def _short_names(names: Iterable[str]) -> str:
