@@ -1,13 +1,14 @@
-# make run: set up .venv, install, run the default scenario, write results and plots.
-# make test: set up .venv, install with the test extras, run the whole test suite.
+# make run: set up .venv, install, build the FMUs, run the default scenario, write results and plots.
+# make test: set up .venv, install with the test extras, build the FMUs, run the whole test suite.
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
+QUADFDI := $(VENV)/bin/quadfdi
 STAMP  := $(VENV)/.installed
 OUT    ?= results/default
 SCENARIO ?= ssp/scenarios/square_rotor2_loss.json
 
-.PHONY: run test venv clean fmus
+.PHONY: run test venv clean fmus ssp
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -18,27 +19,20 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 run: $(STAMP) fmus
-	$(VENV)/bin/quadfdi run $(SCENARIO) --out $(OUT)
+	$(QUADFDI) run $(SCENARIO) --out $(OUT)
 
 test: $(STAMP) fmus
 	$(PY) -m pytest
 
-# make fmus: one FMI 2.0 co-simulation FMU per component in build/fmus/, each rebuilt (and
-# validated) only when components/ or fmus/ change.
-FMU_DIR     := build/fmus
-FMU_NAMES   := plant controller detector trajectory wind
-FMU_SOURCES := $(wildcard components/*.py) $(wildcard fmus/*.py)
-
-fmus: $(FMU_NAMES:%=$(FMU_DIR)/%.fmu)
-
-$(FMU_DIR)/%.fmu: $(STAMP) $(FMU_SOURCES)
-	$(PY) -m quadfdi.fmus.build --out $(FMU_DIR) $*
+# make fmus: one FMI 2.0 co-simulation FMU per registered component in build/fmus/; quadfdi build
+# rebuilds only those whose sources (components/, fmus/) changed.
+fmus: $(STAMP)
+	$(QUADFDI) build --out build/fmus
 
 # make ssp: the system (SystemStructure.ssd, the .ssv parameter sets) and the FMUs in one SSP
 # archive, build/quadfdi.ssp.
-.PHONY: ssp
-ssp: $(STAMP) fmus
-	$(PY) -m quadfdi.orchestrator.ssp
+ssp: fmus
+	$(QUADFDI) ssp --fmu-dir build/fmus --out build/quadfdi.ssp
 
 clean:
 	rm -rf build results .pytest_cache

@@ -11,7 +11,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-from quadfdi.components.base import Component, vector
+from quadfdi.components.interface import Component, vector
 from quadfdi.orchestrator.master import Master
 from quadfdi.orchestrator.observers import Recorder, Summary
 from quadfdi.orchestrator.slaves import InProcessSlave

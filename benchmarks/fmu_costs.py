@@ -14,7 +14,7 @@ from pathlib import Path
 from quadfdi.components import component_class
 from quadfdi.fmus.build import FMU_NAMES, build_fmus
 from quadfdi.orchestrator.cosim import BUILD_DIR
-from quadfdi.orchestrator.fmu_slave import FmuSlave
+from quadfdi.orchestrator.slaves.fmu import FmuSlave
 from quadfdi.orchestrator.slaves import InProcessSlave
 
 N = 3000

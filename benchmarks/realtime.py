@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 from quadfdi.components import component_class
-from quadfdi.orchestrator.engine import run_scenario
+from quadfdi.orchestrator.run import run_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -23,13 +23,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as _np
+from .airframe import ModelParams
+from .allocation import allocate3, allocate4, inverse_mixers
+from .errors import ParameterError
+from .interface import Component, Var, layout, vector
+from .params import param
+from .rigidbody import YAW_SIGN, body_rates, body_z_axis, gyro, hdot_omega
 
-from .base import Component, ParameterError, Var, param, vector
-from .plant import ModelParams
-from .rigidbody import YAW_SIGN, body_rates, body_z_axis, gyro, hdot_omega, mixer
-
-__all__ = ["ControllerParams", "Controller", "DEFAULT_CONTROLLER"]
+__all__ = ["ControllerParams", "Controller", "DEFAULT_CONTROLLER", "IN", "OUT"]
 
 
 @dataclass(frozen=True)
@@ -84,6 +85,8 @@ _IN = (vector("eta", 3, "rad", "measured Euler angle {i} (phi, theta, psi)")
 _OUT = (vector("thrust_cmd", 4, "N", "thrust command of rotor {i}")
         + (Var("mode", "", "0 normal; 1..4 fault mode with that rotor given up", "Integer", 0),)
         + vector("eta_des", 3, "rad", "desired Euler angle {i} (psi: the measured one in fault mode)"))
+#: index constants of the inputs and outputs
+IN, OUT = layout(_IN), layout(_OUT)
 
 
 def _sig(s: float, eps: float) -> float:
@@ -117,15 +120,8 @@ class Controller(Component):
     def __init__(self, params: ControllerParams | None = None):
         super().__init__(params)
         p = self.params
-        m4 = _np.array(mixer(p.l_w, p.l_l, p.mu))
-        self._minv = tuple(tuple(float(v) for v in row) for row in _np.linalg.inv(m4))
-        # three-rotor maps (thrust, tau_phi, tau_theta) -> remaining rotors, one per lost rotor
-        self._minv3 = []
-        for lost in range(4):
-            keep = [i for i in range(4) if i != lost]
-            m3 = m4[:3][:, keep]
-            self._minv3.append((tuple(keep),
-                                tuple(tuple(float(v) for v in r) for r in _np.linalg.inv(m3))))
+        # (T, tau) -> four rotors, and per lost rotor (T, tau_phi, tau_theta) -> the other three
+        self._minv, self._minv3 = inverse_mixers(p.l_w, p.l_l, p.mu)
         self.mode = 0
         self.reset()
 
@@ -134,7 +130,7 @@ class Controller(Component):
         self.integ = [0.0] * 6  # integrals of the x, y, z, phi, theta, psi errors, m.s / rad.s
         self._err = [0.0] * 6
         p = self.params
-        self.y = [p.mass * p.g / 4.0] * 4 + [0, 0.0, 0.0, 0.0]
+        self.y = [p.mass * p.g / 4.0] * 4 + [0, 0.0, 0.0, 0.0]  # hover until the first step
 
     # --- outer loop -------------------------------------------------------------------------
     def _desired_force(self, tilt_max: float):
@@ -145,18 +141,19 @@ class Controller(Component):
         integ = self.integ
         err = self._err
         for i in range(3):
-            e = u[3 + i] - u[12 + i]
-            ed = u[9 + i] - u[15 + i]
+            e = u[IN.pos + i] - u[IN.pos_ref + i]
+            ed = u[IN.vel + i] - u[IN.vel_ref + i]
             lam, ki, rho, eps = ((p.lambda_z, p.ki_z, p.rho_z, p.eps_z) if i == 2
                                  else (p.lambda_xy, p.ki_xy, p.rho_xy, p.eps_xy))
             ie = _clip(ki * integ[i], p.int_max_pos)
             s = ed + lam * e + ie  # eqs. (11)-(13) with an integral term
-            a = u[18 + i] - lam * ed - ki * e - rho * _sig(s, eps)  # eqs. (14)-(16)
+            a = u[IN.acc_ref + i] - lam * ed - ki * e - rho * _sig(s, eps)  # eqs. (14)-(16)
             err[i] = e
             out.append(a)
-        fx = p.mass * out[0] + p.drag_xy * u[9]
-        fy = p.mass * out[1] + p.drag_xy * u[10]
-        fz = p.mass * (out[2] - p.g) + p.drag_z * u[11]
+        v = IN.vel
+        fx = p.mass * out[0] + p.drag_x * u[v]
+        fy = p.mass * out[1] + p.drag_y * u[v + 1]
+        fz = p.mass * (out[2] - p.g) + p.drag_z * u[v + 2]
         # limit the tilt of the desired force, keeping its vertical part
         if fz > -1e-6:
             fz = -1e-6
@@ -166,61 +163,6 @@ class Controller(Component):
             k = lim / horiz
             fx, fy = fx * k, fy * k
         return fx, fy, fz
-
-    # --- allocation -------------------------------------------------------------------------
-    def _allocate4(self, thrust: float, tx: float, ty: float, tz: float):
-        """Rotor thrusts from (T, tau) through the inverse mixer; yaw yields first to saturation."""
-        mi = self._minv
-        fmax = self.params.f_max
-        base = [mi[i][0] * thrust + mi[i][1] * tx + mi[i][2] * ty for i in range(4)]
-        yaw = [mi[i][3] * tz for i in range(4)]
-        k = 1.0
-        for b, w in zip(base, yaw):
-            if b + w > fmax and w > 0.0:
-                k = min(k, max(0.0, (fmax - b) / w))
-            elif b + w < 0.0 and w < 0.0:
-                k = min(k, max(0.0, -b / w))
-        return [min(max(b + k * w, 0.0), fmax) for b, w in zip(base, yaw)]
-
-    def _allocate3(self, lost: int, thrust: float, tx: float, ty: float):
-        """Three remaining rotors for (T, tau_phi, tau_theta), attitude before thrust.
-
-        The rotor opposite the lost one carries no collective thrust (its row has no T term): it
-        alone sets the torque about the lost rotor's diagonal, and can only push. A request it
-        cannot meet loses just that torque component (the other diagonal is kept whole). Then,
-        when the two side rotors leave [0, f_max], the collective thrust moves first, to the
-        nearest value that keeps the torques; if no thrust can, the torques shrink.
-        """
-        keep, mi = self._minv3[lost]
-        fmax = self.params.f_max
-        # the opposite rotor: b = c1 tx + c2 ty must lie in [0, fmax]
-        for row in mi:
-            if abs(row[0]) < 1e-12:
-                c1, c2 = row[1], row[2]
-                b = c1 * tx + c2 * ty
-                target = min(max(b, 0.0), fmax)
-                if target != b:
-                    k = (target - b) / (c1 * c1 + c2 * c2)
-                    tx, ty = tx + k * c1, ty + k * c2
-        k = 1.0
-        t_ok = thrust
-        for _ in range(12):
-            lo, hi = -math.inf, math.inf
-            for row in mi:
-                ai = row[0]
-                if abs(ai) < 1e-12:
-                    continue
-                bi = k * (row[1] * tx + row[2] * ty)
-                lo = max(lo, -bi / ai)
-                hi = min(hi, (fmax - bi) / ai)
-            if lo <= hi:
-                t_ok = min(max(thrust, lo), hi)
-                break
-            k *= 0.7
-        f = [0.0, 0.0, 0.0, 0.0]
-        for row, i in zip(mi, keep):
-            f[i] = min(max(row[0] * t_ok + k * (row[1] * tx + row[2] * ty), 0.0), fmax)
-        return f
 
     # --- step ------------------------------------------------------------------------------
     def step(self, t: float, dt: float) -> None:
@@ -238,10 +180,10 @@ class Controller(Component):
     def update_outputs(self) -> None:
         p = self.params
         u = self.u
-        phi, theta, psi = u[0], u[1], u[2]
-        phid, thetad, psid = u[6], u[7], u[8]
-        fault = int(round(u[22]))
-        rotor = int(round(u[23]))
+        phi, theta, psi = u[IN.eta], u[IN.eta + 1], u[IN.eta + 2]
+        phid, thetad, psid = u[IN.eta_dot], u[IN.eta_dot + 1], u[IN.eta_dot + 2]
+        fault = int(round(u[IN.fault]))
+        rotor = int(round(u[IN.rotor]))
         mode = rotor if (fault == 1 and 1 <= rotor <= 4) else 0
         self.mode = mode
         tilt_max = p.tilt_max if mode == 0 else p.tilt_max_fault
@@ -264,7 +206,7 @@ class Controller(Component):
         if mode == 0:
             # eqs. (20)-(22): Euler-angle SMC with the inverse of eq. (7)
             e1, e2 = phi - phi_d, theta - theta_d
-            e3 = _wrap(psi - u[21])
+            e3 = _wrap(psi - u[IN.yaw_ref])
             # the targets turn with the measured yaw (eq. 19): their rates as feed-forward
             d1, d2 = psid * theta_d, -psid * phi_d
             ed1, ed2, ed3 = phid - d1, thetad - d2, psid
@@ -280,10 +222,10 @@ class Controller(Component):
             self._err[3:6] = [e1, e2, e3]
             h1, h2, h3 = hdot_omega(phi, theta, phid, thetad, psid)
             wdx, wdy, wdz = body_rates(phi, theta, a1 - h1, a2 - h2, a3 - h3)  # H^-1 (...)
-            tx = jx * wdx + gx + p.drag_pq * pr
-            ty = jy * wdy + gy + p.drag_pq * qr
+            tx = jx * wdx + gx + p.drag_p * pr
+            ty = jy * wdy + gy + p.drag_q * qr
             tz = jz * wdz + gz + p.drag_r * rr
-            f = self._allocate4(thrust, tx, ty, tz)
+            f = allocate4(self._minv, p.f_max, thrust, tx, ty, tz)
         else:
             self._err[3:6] = [0.0, 0.0, 0.0]
             if p.fault_law == 0:
@@ -291,17 +233,19 @@ class Controller(Component):
                                            pr, qr, gx, gy)
             else:
                 tx, ty = self._fault_reduced(phi, theta, psi, bx, by, bz, pr, qr, rr, gx, gy)
-            f = self._allocate3(mode - 1, thrust, tx, ty)
-        self.y[0:4] = f
-        self.y[4] = mode
-        self.y[5:8] = [phi_d, theta_d, u[21] if mode == 0 else psi]
+            keep, mi = self._minv3[mode - 1]
+            f = allocate3(keep, mi, p.f_max, thrust, tx, ty)
+        y = self.y
+        y[OUT.thrust_cmd:OUT.thrust_cmd + 4] = f
+        y[OUT.mode] = mode
+        y[OUT.eta_des:OUT.eta_des + 3] = [phi_d, theta_d, u[IN.yaw_ref] if mode == 0 else psi]
 
     def _rotor_momentum(self) -> float:
         """Rotors' net spin momentum about body z from the last commands, kg m^2/s."""
         p = self.params
         h = 0.0
         for i in range(4):
-            h -= YAW_SIGN[i] * p.I_rotor * math.sqrt(max(self.y[i], 0.0) / p.k_f)
+            h -= YAW_SIGN[i] * p.I_rotor * math.sqrt(max(self.y[OUT.thrust_cmd + i], 0.0) / p.k_f)
         return h
 
     def _fault_euler(self, phi, theta, phid, thetad, psid, phi_d, theta_d, pr, qr, gx, gy):
@@ -317,7 +261,7 @@ class Controller(Component):
         h1, h2, h3 = hdot_omega(phi, theta, phid, thetad, psid)
         # yaw released: its Euler acceleration is whatever it is; take the present one (h3)
         wdx, wdy, _ = body_rates(phi, theta, a1 - h1, a2 - h2, 0.0)
-        return (p.J_x * wdx + gx + p.drag_pq * pr, p.J_y * wdy + gy + p.drag_pq * qr)
+        return (p.J_x * wdx + gx + p.drag_p * pr, p.J_y * wdy + gy + p.drag_q * qr)
 
     def _fault_reduced(self, phi, theta, psi, bx, by, bz, pr, qr, rr, gx, gy):
         """Reduced-attitude SMC of the thrust direction (ref. [37])."""
@@ -347,7 +291,7 @@ class Controller(Component):
         s2 = qr - q_d
         wdx = pd_dot - lam * s1 - p.rho_red * _sig(s1, p.eps_red)
         wdy = qd_dot - lam * s2 - p.rho_red * _sig(s2, p.eps_red)
-        return (p.J_x * wdx + gx + p.drag_pq * pr, p.J_y * wdy + gy + p.drag_pq * qr)
+        return (p.J_x * wdx + gx + p.drag_p * pr, p.J_y * wdy + gy + p.drag_q * qr)
 
     def get_state(self) -> dict:
         return {"mode": self.mode, "integ": list(self.integ), "u": list(self.u),
@@ -357,4 +301,4 @@ class Controller(Component):
         self.mode = int(state["mode"])
         self.integ = [float(v) for v in state["integ"]]
         self.u = [float(v) for v in state["u"]]
-        self.y = [float(v) if i != 4 else int(v) for i, v in enumerate(state["y"])]
+        self.y = [float(v) if i != OUT.mode else int(v) for i, v in enumerate(state["y"])]

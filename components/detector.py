@@ -16,24 +16,36 @@ disturbance gamma of eq. (32) holds only the unknown wind.
 Sign of eq. (42): with x_bar = x - x_hat and alpha_tilde = alpha - alpha_hat the Lyapunov
 derivative of eq. (43) cancels only for alpha_hat_dot = -rho F Lambda^T B^T Xi x_bar; the printed
 ``+`` raises the estimate of a healthy rotor. See docs/design.md.
+
+The observers' model is the pure function :func:`rates` (rows 7..12 of eqs. 33 and 40 for given
+rotor forces, with the trigonometry of the measured state from :func:`measured_terms`);
+:func:`model_derivative` is the whole right-hand side, for the gain design and the tests; the
+decision layer is :mod:`.decision`.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
-from .base import Component, InputError, ParameterError, Var, param, vector
-from .plant import HUMMINGBIRD, ModelParams
-from .rigidbody import YAW_SIGN, body_rates, body_z_axis, gyro, h_times, hdot_omega
+from typing import NamedTuple
+
+from .airframe import HUMMINGBIRD, ModelParams
+from .decision import Window, decide
+from .errors import ParameterError, StepError
+from .interface import Component, Var, layout, vector
+from .params import param
+from .rigidbody import PITCH_SIGN, ROLL_SIGN, YAW_SIGN, body_z_axis
 
 try:
     from . import detector_gains as _gains
     _L, _XI, _POLES = _gains.L, _gains.XI, _gains.POLES
-except ImportError:  # first design run: the gains module is being generated
+except ImportError:  # the gains module is being generated (``quadfdi design``)
     _L = _XI = tuple((0.0,) * 12 for _ in range(12))
     _POLES = (0.0,) * 12
 
-__all__ = ["DetectorParams", "FaultDetector", "DEFAULT_DETECTOR", "MONITORED", "decide"]
+__all__ = ["DetectorParams", "FaultDetector", "DEFAULT_DETECTOR", "MONITORED", "decide",
+           "ObserverConstants", "observer_constants", "measured_terms", "rates",
+           "model_derivative", "IN", "OUT"]
 
 #: phi, theta, x, y, z (Table 2; the yaw residue is excluded, paper §5.1)
 MONITORED = (1, 1, 0, 1, 1, 1, 0, 0, 0, 0, 0, 0)
@@ -96,70 +108,101 @@ _OUT = (vector("residual", 12, "", "residue r_{i} = x_{i} - x_hat_{i} of observe
            Var("fault", "", "decision of Table 1 (1 fault)", "Integer", 0),
            Var("rotor", "", "isolated rotor (0 none, 1..4)", "Integer", 0)))
 
-_O_ALPHA = 36
-_O_ALPHA_MA = 40
-_O_FLAG1 = 44
+#: index constants of the inputs and outputs
+IN, OUT = layout(_IN), layout(_OUT)
+_NX = 12  # the measured state: the first 12 inputs
+
+
+class ObserverConstants(NamedTuple):
+    """What the observers' model needs of :class:`DetectorParams`."""
+
+    inv_m: float        # 1/kg
+    jx: float           # kg m^2
+    jy: float
+    jz: float
+    l_w: float          # m
+    l_l: float          # m
+    mu: float           # m
+    drag_x: float       # N s/m
+    drag_y: float
+    drag_z: float
+    drag_p: float       # N m s/rad
+    drag_q: float
+    drag_r: float
+    g: float            # m/s^2
+    ip_kf: float        # I_p / sqrt(k_f): spin momentum per sqrt(N)
+
+
+def observer_constants(p: ModelParams) -> ObserverConstants:
+    """The observers' constants for the model values ``p``."""
+    return ObserverConstants(1.0 / p.mass, p.J_x, p.J_y, p.J_z, p.l_w, p.l_l, p.mu, p.drag_x,
+                             p.drag_y, p.drag_z, p.drag_p, p.drag_q, p.drag_r, p.g,
+                             p.I_rotor / math.sqrt(p.k_f))
+
+
+def measured_terms(x) -> tuple:
+    """The trigonometry of B(x) at the measured state ``x`` (eq. 32): (sin phi, cos phi,
+    cos theta, tan theta, body z axis in NED)."""
+    sp, cp = math.sin(x[0]), math.cos(x[0])
+    ct = math.cos(x[1])
+    tt = math.sin(x[1]) / ct
+    zx, zy, zz = body_z_axis(x[0], x[1], x[2])
+    return (sp, cp, ct, tt, zx, zy, zz)
+
+
+def spin_momentum(f, c: ObserverConstants) -> float:
+    """The rotors' net spin momentum about body z, kg m^2/s, for rotor thrusts ``f`` (N)."""
+    h = 0.0
+    for i in range(4):
+        h -= YAW_SIGN[i] * c.ip_kf * math.sqrt(max(f[i], 0.0))
+    return h
+
+
+def rates(xh, bx, w, h_rot: float, c: ObserverConstants) -> list:
+    """Rows 7..12 of A x_hat + h(x_hat) + B(x) Lambda w (eqs. 32, 33, 40) for rotor forces
+    ``w`` (N); ``bx`` is :func:`measured_terms` of the measured state, ``h_rot`` the rotors'
+    spin momentum."""
+    jx, jy, jz = c.jx, c.jy, c.jz
+    sp, cp, ct, tt, zx, zy, zz = bx
+    w1, w2, w3, w4 = w
+    # B(x) Lambda w: the torque through H(x) J^-1, the thrust along the body axis
+    a = (w2 + w3 - w1 - w4) * c.l_w / jx
+    b = (w1 + w2 - w3 - w4) * c.l_l / jy
+    d = (w2 - w1 + w4 - w3) * c.mu / jz
+    sb = sp * b + cp * d
+    inv_m = c.inv_m
+    thrust = (w1 + w2 + w3 + w4) * inv_m
+    # h(x_hat): H_dot omega - H J^-1 (P + D_eta omega), gravity and drag
+    phi, theta = xh[0], xh[1]
+    phid, thetad, psid = xh[6], xh[7], xh[8]
+    hsp, hcp = math.sin(phi), math.cos(phi)
+    hst, hct = math.sin(theta), math.cos(theta)
+    htt = hst / hct
+    pr = phid - hst * psid
+    qr = hcp * thetad + hsp * hct * psid
+    rr = -hsp * thetad + hcp * hct * psid
+    e = -(qr * rr * (jz - jy) + qr * h_rot + c.drag_p * pr) / jx
+    f = -(pr * rr * (jx - jz) - pr * h_rot + c.drag_q * qr) / jy
+    g = -(pr * qr * (jy - jx) + c.drag_r * rr) / jz
+    hb = hsp * f + hcp * g
+    return [phid * thetad * htt + thetad * psid / hct + e + hb * htt + a + sb * tt,
+            -phid * psid * hct + hcp * f - hsp * g + cp * b - sp * d,
+            phid * thetad / hct + thetad * psid * htt + hb / hct + sb / ct,
+            -c.drag_x * xh[9] * inv_m - thrust * zx,
+            -c.drag_y * xh[10] * inv_m - thrust * zy,
+            c.g - c.drag_z * xh[11] * inv_m - thrust * zz]
+
+
+def model_derivative(xh, x, f, alpha_hat, c: ObserverConstants) -> list:
+    """A x_hat + h(x_hat) + B(x) Lambda (I - alpha_hat) F without the L term (eqs. 33, 40):
+    the observers' model at estimate ``xh`` and measurement ``x`` for model thrusts ``f``."""
+    w = [(1.0 - a) * fi for a, fi in zip(alpha_hat, f)]
+    return list(xh[6:12]) + rates(xh, measured_terms(x), w, spin_momentum(f, c), c)
 
 
 def _sparse(m) -> tuple:
     """Nonzero entries of a 12 x 12 matrix as (row, col, value) triples."""
     return tuple((i, j, v) for i, row in enumerate(m) for j, v in enumerate(row) if v != 0.0)
-
-
-class _Window:
-    """Moving average over the last n samples (a ring buffer with a running sum)."""
-
-    __slots__ = ("buf", "pos", "total", "n")
-
-    def __init__(self, n: int, fill: float):
-        self.n = n
-        self.buf = [fill] * n
-        self.pos = 0
-        self.total = fill * n
-
-    def push(self, v: float) -> float:
-        old = self.buf[self.pos]
-        self.buf[self.pos] = v
-        self.pos = (self.pos + 1) % self.n
-        self.total += v - old
-        return self.total / self.n
-
-    def state(self) -> list:
-        return [self.n, list(self.buf), self.pos, self.total]
-
-    @classmethod
-    def from_state(cls, s) -> "_Window":
-        w = cls(int(s[0]), 0.0)
-        w.buf = [float(v) for v in s[1]]
-        w.pos = int(s[2])
-        w.total = float(s[3])
-        return w
-
-
-def decide(fault: int, rotor: int, normal_time: float, flag1: int, flag2: int, alpha_hat,
-           dt: float, pullback: float, isolation_threshold: float):
-    """Table 1 and the isolation rule: the next (fault, rotor, normal_time, cleared).
-
-    A flag at 0 sets the decision to fault; both flags at 1 for ``pullback`` seconds clear it
-    (``cleared`` tells the caller to reset the flag history). While the decision says fault and
-    no rotor is isolated yet, the rotor with the largest estimate is isolated once that estimate
-    reaches ``isolation_threshold``; it stays isolated until the decision is cleared.
-    """
-    cleared = False
-    if fault == 0:
-        if flag1 == 0 or flag2 == 0:
-            fault, normal_time = 1, 0.0
-    elif flag1 == 1 and flag2 == 1:
-        normal_time += dt
-        if normal_time >= pullback - 1e-9 * dt:
-            fault, rotor, normal_time, cleared = 0, 0, 0.0, True
-    else:
-        normal_time = 0.0
-    if fault == 1 and rotor == 0:
-        best = max(range(4), key=lambda i: alpha_hat[i])
-        if alpha_hat[best] >= isolation_threshold:
-            rotor = best + 1
-    return fault, rotor, normal_time, cleared
 
 
 class FaultDetector(Component):
@@ -173,71 +216,25 @@ class FaultDetector(Component):
     def default_params(cls) -> DetectorParams:
         return DEFAULT_DETECTOR
 
-    def __init__(self, params: DetectorParams | None = None, _design: bool = False):
+    def __init__(self, params: DetectorParams | None = None):
         super().__init__(params)
         p = self.params
-        if not _design and not any(v for row in p.L for v in row):
+        if not any(v for row in p.L for v in row):
             raise ParameterError("L", "all zero", "the gain from `quadfdi design`", self.NAME)
+        self.c = observer_constants(p)
         self._Ls = _sparse(p.L)
         # only the rate rows of Xi x_bar enter eq. (42): B(x) Lambda has no angle/position rows
         self._Xis = tuple(e for e in _sparse(p.Xi) if e[0] >= 6)
-        self._J = (p.J_x, p.J_y, p.J_z)
-        self._inv_m = 1.0 / p.mass
-        self._ip_kf = p.I_rotor / math.sqrt(p.k_f)
-        self._rotor_k = tuple(((-1.0, 1.0, 1.0, -1.0)[i] * p.l_w / p.J_x,
-                               (1.0, 1.0, -1.0, -1.0)[i] * p.l_l / p.J_y,
+        self._rotor_k = tuple((ROLL_SIGN[i] * p.l_w / p.J_x, PITCH_SIGN[i] * p.l_l / p.J_y,
                                YAW_SIGN[i] * p.mu / p.J_z) for i in range(4))
         self._mon = tuple(i for i in range(12) if p.monitor[i])
         self._dt = None
         self.reset()
 
-    # --- model -----------------------------------------------------------------------------
-    def _columns(self, x):
-        """Per-rotor columns of B(x) Lambda (rows 7..12; eq. 32) at the measured state."""
-        p = self.params
-        phi, theta, psi = x[0], x[1], x[2]
-        zx, zy, zz = body_z_axis(phi, theta, psi)
-        m = p.mass
-        cols = []
-        for i in range(4):
-            sx, sy = (-1.0, 1.0, 1.0, -1.0)[i], (1.0, 1.0, -1.0, -1.0)[i]
-            a = h_times(phi, theta, sx * p.l_w / p.J_x, sy * p.l_l / p.J_y,
-                        YAW_SIGN[i] * p.mu / p.J_z)
-            cols.append((a[0], a[1], a[2], -zx / m, -zy / m, -zz / m))
-        return cols
-
-    def _h_rates(self, xh, fmodel):
-        """Rows 7..12 of A x + h(x) (eq. 32) at the estimate: gyroscopic, damping, drag, g."""
-        p = self.params
-        phi, theta = xh[0], xh[1]
-        phid, thetad, psid = xh[6], xh[7], xh[8]
-        pr, qr, rr = body_rates(phi, theta, phid, thetad, psid)
-        h_rot = 0.0
-        for i in range(4):
-            h_rot -= YAW_SIGN[i] * p.I_rotor * math.sqrt(max(fmodel[i], 0.0) / p.k_f)
-        gx, gy, gz = gyro(pr, qr, rr, p.J_x, p.J_y, p.J_z, h_rot)
-        b1, b2, b3 = h_times(phi, theta, -(gx + p.drag_pq * pr) / p.J_x,
-                             -(gy + p.drag_pq * qr) / p.J_y, -(gz + p.drag_r * rr) / p.J_z)
-        a1, a2, a3 = hdot_omega(phi, theta, phid, thetad, psid)
-        m = p.mass
-        return (a1 + b1, a2 + b2, a3 + b3,
-                -p.drag_xy * xh[9] / m, -p.drag_xy * xh[10] / m, p.g - p.drag_z * xh[11] / m)
-
-    def model_derivative(self, xh, x, fmodel, alpha_hat):
-        """A x_hat + h(x_hat) + B(x) Lambda (I - alpha_hat) F, without the L term (eqs. 33, 40)."""
-        cols = self._columns(x)
-        h = self._h_rates(xh, fmodel)
-        out = list(xh[6:12]) + list(h)
-        for c, f, a in zip(cols, fmodel, alpha_hat):
-            w = (1.0 - a) * f
-            for k in range(6):
-                out[6 + k] += c[k] * w
-        return out
-
     # --- life cycle ------------------------------------------------------------------------
     def reset(self) -> None:
         p = self.params
-        x = list(self.u[0:12])
+        x = list(self.u[IN.eta:IN.eta + _NX])
         self.xh1 = list(x)
         self.xh2 = list(x)
         hover = p.mass * p.g / 4.0
@@ -249,13 +246,13 @@ class FaultDetector(Component):
         self.flag1 = 1
         self.flag2 = 1
         self._windows = None
-        self.y = [0.0] * 36 + [0.0] * 8 + [1, 1, 0, 0]
+        self.y = [0.0] * OUT.flag1 + [1, 1, 0, 0]
 
     def update_outputs(self) -> None:
         """Before the first step the observers start on the measurement (zero residue)."""
         if self._windows is None:
-            self.xh1 = list(self.u[0:12])
-            self.xh2 = list(self.u[0:12])
+            self.xh1 = list(self.u[IN.eta:IN.eta + _NX])
+            self.xh2 = list(self.u[IN.eta:IN.eta + _NX])
 
     def _make_windows(self, dt: float):
         p = self.params
@@ -263,46 +260,11 @@ class FaultDetector(Component):
         n1 = max(1, int(round(p.window1 / dt)))
         n2 = max(1, int(round(p.window2 / dt)))
         return {
-            "r": [_Window(nb, 0.0) for _ in self._mon],   # (1/T) int r
-            "d": [_Window(nb, 0.0) for _ in self._mon],   # (1/T) int (r - mean r)
-            "f1": _Window(n1, 1.0),
-            "a": [_Window(n2, 0.0) for _ in range(4)],
+            "r": [Window(nb, 0.0) for _ in self._mon],   # (1/T) int r
+            "d": [Window(nb, 0.0) for _ in self._mon],   # (1/T) int (r - mean r)
+            "f1": Window(n1, 1.0),
+            "a": [Window(n2, 0.0) for _ in range(4)],
         }
-
-    def _rates(self, xh, bx, w, h_rot):
-        """Rows 7..12 of A x_hat + h(x_hat) + B(x) Lambda w (eqs. 32, 33, 40) for rotor forces
-        ``w`` (N); ``bx`` is the measured state's (sin phi, cos phi, cos theta, tan theta, body
-        z axis). The same terms as :meth:`model_derivative`, written for the 1 ms loop."""
-        p = self.params
-        jx, jy, jz = self._J
-        sp, cp, ct, tt, zx, zy, zz = bx
-        w1, w2, w3, w4 = w
-        # B(x) Lambda w: the torque through H(x) J^-1, the thrust along the body axis
-        a = (w2 + w3 - w1 - w4) * p.l_w / jx
-        b = (w1 + w2 - w3 - w4) * p.l_l / jy
-        c = (w2 - w1 + w4 - w3) * p.mu / jz
-        sb = sp * b + cp * c
-        thrust = (w1 + w2 + w3 + w4) * self._inv_m
-        # h(x_hat): H_dot omega - H J^-1 (P + D_eta omega), gravity and drag
-        phi, theta = xh[0], xh[1]
-        phid, thetad, psid = xh[6], xh[7], xh[8]
-        hsp, hcp = math.sin(phi), math.cos(phi)
-        hst, hct = math.sin(theta), math.cos(theta)
-        htt = hst / hct
-        pr = phid - hst * psid
-        qr = hcp * thetad + hsp * hct * psid
-        rr = -hsp * thetad + hcp * hct * psid
-        e = -(qr * rr * (jz - jy) + qr * h_rot + p.drag_pq * pr) / jx
-        f = -(pr * rr * (jx - jz) - pr * h_rot + p.drag_pq * qr) / jy
-        g = -(pr * qr * (jy - jx) + p.drag_r * rr) / jz
-        hb = hsp * f + hcp * g
-        inv_m = self._inv_m
-        return [phid * thetad * htt + thetad * psid / hct + e + hb * htt + a + sb * tt,
-                -phid * psid * hct + hcp * f - hsp * g + cp * b - sp * c,
-                phid * thetad / hct + thetad * psid * htt + hb / hct + sb / ct,
-                -p.drag_xy * xh[9] * inv_m - thrust * zx,
-                -p.drag_xy * xh[10] * inv_m - thrust * zy,
-                p.g - p.drag_z * xh[11] * inv_m - thrust * zz]
 
     def _observe(self, xh, x, dxm, dt):
         """One update of an observer: model derivative plus L (y - y_hat), second order in dt."""
@@ -316,41 +278,38 @@ class FaultDetector(Component):
 
     def step(self, t: float, dt: float) -> None:
         p = self.params
+        c = self.c
+        u = self.u
         if self._dt is None:
             self._dt = dt
             self._windows = self._make_windows(dt)
         elif abs(dt - self._dt) > 1e-6 * self._dt:
             # a master on a nanosecond clock hands steps that differ from the first by ulps
-            raise InputError("communication step size", dt,
-                             f"constant ({self._dt} s) for the moving windows", self.NAME)
-        x = self.u[0:12]
+            raise StepError("communication step size", dt,
+                            f"constant ({self._dt} s) for the moving windows", self.NAME)
+        x = u[IN.eta:IN.eta + _NX]
         fmax = p.f_max
         # model thrust: the commands through the motors' lag; its mean over the step drives the model
         fmean = []
         for i in range(4):
-            c = min(max(self.u[12 + i], 0.0), fmax)
+            cmd = min(max(u[IN.thrust_cmd + i], 0.0), fmax)
             f0 = self.F[i]
-            tau = p.tau_up if c > f0 else p.tau_down
+            tau = p.tau_up if cmd > f0 else p.tau_down
             if tau > 0.0:
                 k = math.exp(-dt / tau)
-                self.F[i] = c + (f0 - c) * k
-                fmean.append(c + (f0 - c) * tau / dt * (1.0 - k))
+                self.F[i] = cmd + (f0 - cmd) * k
+                fmean.append(cmd + (f0 - cmd) * tau / dt * (1.0 - k))
             else:
-                self.F[i] = c
-                fmean.append(c)
+                self.F[i] = cmd
+                fmean.append(cmd)
         # B(x) of eq. (32) at the measurement: its trigonometry once for both observers
-        sp, cp = math.sin(x[0]), math.cos(x[0])
-        ct = math.cos(x[1])
-        tt = math.sin(x[1]) / ct
-        zx, zy, zz = body_z_axis(x[0], x[1], x[2])
-        bx = (sp, cp, ct, tt, zx, zy, zz)
-        h_rot = 0.0
-        for i in range(4):
-            h_rot -= YAW_SIGN[i] * self._ip_kf * math.sqrt(max(fmean[i], 0.0))
+        bx = measured_terms(x)
+        sp, cp, ct, tt, zx, zy, zz = bx
+        h_rot = spin_momentum(fmean, c)
         # observer 1, eq. (33), and observer 2, eq. (40)
         w2 = [(1.0 - a) * f for a, f in zip(self.alpha, fmean)]
-        d1 = self.xh1[6:12] + self._rates(self.xh1, bx, fmean, h_rot)
-        d2 = self.xh2[6:12] + self._rates(self.xh2, bx, w2, h_rot)
+        d1 = self.xh1[6:12] + rates(self.xh1, bx, fmean, h_rot, c)
+        d2 = self.xh2[6:12] + rates(self.xh2, bx, w2, h_rot, c)
         # eq. (42) with the sign that makes eq. (43) hold; estimates projected onto [0, 1].
         # grad_i = c_i . (Xi x_bar)_rates, c_i the rotor's column of B(x) Lambda:
         # H (s_x l_w / J_x, s_y l_l / J_y, sigma mu / J_z) on the Euler rows, -z/m on velocity
@@ -361,7 +320,7 @@ class FaultDetector(Component):
         g0 = xi[6]
         g1 = sp * tt * xi[6] + cp * xi[7] + sp / ct * xi[8]
         g2 = cp * tt * xi[6] - sp * xi[7] + cp / ct * xi[8]
-        gv = -(zx * xi[9] + zy * xi[10] + zz * xi[11]) * self._inv_m
+        gv = -(zx * xi[9] + zy * xi[10] + zz * xi[11]) * c.inv_m
         gain = dt * p.rho_alpha
         fn = p.f_norm
         alpha = []
@@ -395,7 +354,7 @@ class FaultDetector(Component):
             self.fault, self.rotor, self.normal_time, self.flag1, self.flag2, self.alpha, dt,
             p.pullback, p.isolation_threshold)
         if cleared:
-            w["f1"] = _Window(w["f1"].n, 1.0)  # "reset Flag1 = Flag2 = 1"
+            w["f1"] = Window(w["f1"].n, 1.0)  # "reset Flag1 = Flag2 = 1"
         self.y = (r + upper + lower + list(self.alpha) + alpha_ma
                   + [self.flag1, self.flag2, self.fault, self.rotor])
 
@@ -413,7 +372,7 @@ class FaultDetector(Component):
 
     def set_state(self, s: dict) -> None:
         self.u = [float(v) for v in s["u"]]
-        self.y = [float(v) if i < _O_FLAG1 else int(v) for i, v in enumerate(s["y"])]
+        self.y = [float(v) if i < OUT.flag1 else int(v) for i, v in enumerate(s["y"])]
         self.xh1 = [float(v) for v in s["xh1"]]
         self.xh2 = [float(v) for v in s["xh2"]]
         self.F = [float(v) for v in s["F"]]
@@ -424,7 +383,7 @@ class FaultDetector(Component):
         self._dt = s["dt"]
         w = s["windows"]
         self._windows = None if w is None else {
-            "r": [_Window.from_state(x) for x in w["r"]],
-            "d": [_Window.from_state(x) for x in w["d"]],
-            "f1": _Window.from_state(w["f1"]),
-            "a": [_Window.from_state(x) for x in w["a"]]}
+            "r": [Window.from_state(x) for x in w["r"]],
+            "d": [Window.from_state(x) for x in w["d"]],
+            "f1": Window.from_state(w["f1"]),
+            "a": [Window.from_state(x) for x in w["a"]]}

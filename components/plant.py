@@ -1,104 +1,29 @@
 """The quadrotor plant: rigid body (eqs. 1-7), rotor thrust limits, loss of effectiveness, motor lag.
 
 State, eq. (31): x = (phi, theta, psi, x, y, z, phi_dot, theta_dot, psi_dot, x_dot, y_dot, z_dot)
-plus the four motor thrusts. Integrated with fixed-step RK4, ``n_substeps`` steps per
-communication step; inputs are held over the step.
+plus the four motor thrusts f. The dynamics are pure functions of the state, the input and the
+constants of :func:`constants` (as python-control's ``nlsys`` update function):
+
+* :func:`derivative` -- d/dt of the 12 states for the delivered thrusts, the rotors' spin
+  momentum and the wind (eqs. 1-7);
+* :func:`advance` -- one communication step: fixed-step RK4 (``n_substeps`` per step) with the
+  motors' first-order lag solved exactly at the stage times, inputs held over the step;
+* :func:`outputs` -- the output vector for a state.
+
+:class:`Plant` is the stateful shell around them.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
-from .base import Component, ParameterError, param, vector
-from .rigidbody import YAW_SIGN, body_rates, body_z_axis, gyro, h_times, hdot_omega
+from .airframe import HUMMINGBIRD, PlantParams
+from .errors import ParameterError
+from .interface import Component, layout, vector
+from .rigidbody import YAW_SIGN, body_rates
 
-__all__ = ["PlantParams", "Plant", "HUMMINGBIRD", "STATE_NAMES", "ModelParams"]
-
-STATE_NAMES = ("phi", "theta", "psi", "x", "y", "z",
-               "phi_dot", "theta_dot", "psi_dot", "x_dot", "y_dot", "z_dot")
-
-
-@dataclass(frozen=True)
-class PlantParams:
-    """Airframe and simulation parameters; defaults: ``shared/reference/airframe.md``."""
-
-    m_body: float = param(0.68, "kg", "body mass without rotors", 0.0, None, lo_open=True)
-    m_rotor: float = param(0.009, "kg", "mass of one rotor, m_p", 0.0)
-    I_body_x: float = param(0.007, "kg.m2", "body inertia about x without rotors", 0.0, lo_open=True)
-    I_body_y: float = param(0.007, "kg.m2", "body inertia about y without rotors", 0.0, lo_open=True)
-    I_body_z: float = param(0.012, "kg.m2", "body inertia about z without rotors", 0.0, lo_open=True)
-    I_rotor: float = param(7.67e-6, "kg.m2", "propeller inertia about its spin axis, I_p", 0.0)
-    l_w: float = param(0.1202, "m", "lateral rotor offset from the centre, l_w", 0.0, lo_open=True)
-    l_l: float = param(0.1202, "m", "longitudinal rotor offset from the centre, l_l", 0.0,
-                       lo_open=True)
-    k_f: float = param(8.54858e-6, "N/(rad/s)2", "thrust coefficient, f = k_f Omega^2", 0.0,
-                       lo_open=True)
-    mu: float = param(0.016, "m", "torque-to-thrust ratio of a rotor, mu", 0.0)
-    f_max: float = param(6.0, "N", "largest thrust of one rotor", 0.0, lo_open=True)
-    tau_up: float = param(0.0125, "s", "motor time constant, thrust rising (0: no lag)", 0.0)
-    tau_down: float = param(0.025, "s", "motor time constant, thrust falling (0: no lag)", 0.0)
-    drag_x: float = param(0.146, "N.s/m", "translational drag, delta_x", 0.0)
-    drag_y: float = param(0.146, "N.s/m", "translational drag, delta_y", 0.0)
-    drag_z: float = param(0.146, "N.s/m", "translational drag, delta_z", 0.0)
-    drag_p: float = param(2.75e-3, "N.m.s/rad", "rotational damping about body x", 0.0)
-    drag_q: float = param(2.75e-3, "N.m.s/rad", "rotational damping about body y", 0.0)
-    drag_r: float = param(2.75e-3, "N.m.s/rad", "rotational damping about body z (yaw)", 0.0)
-    g: float = param(9.81, "m/s2", "gravitational acceleration", 0.0)
-    eta0: tuple = param((0.0, 0.0, 0.0), "rad", "initial Euler angles (phi, theta, psi)",
-                        -math.pi, math.pi)
-    pos0: tuple = param((0.0, 0.0, -2.0), "m", "initial position, NED", -1e4, 1e4)
-    eta_dot0: tuple = param((0.0, 0.0, 0.0), "rad/s", "initial Euler rates", -100.0, 100.0)
-    vel0: tuple = param((0.0, 0.0, 0.0), "m/s", "initial velocity, NED", -100.0, 100.0)
-    n_substeps: int = param(1, "", "RK4 steps per communication step", 1, 1000, type="Integer")
-
-    @property
-    def mass(self) -> float:
-        """Total mass m, kg."""
-        return self.m_body + 4.0 * self.m_rotor
-
-    @property
-    def inertia(self) -> tuple[float, float, float]:
-        """Total diagonal inertia J, kg m^2: body + rotor point masses + rotor spin inertia."""
-        mp, lw, ll = self.m_rotor, self.l_w, self.l_l
-        return (self.I_body_x + 4.0 * mp * lw * lw,
-                self.I_body_y + 4.0 * mp * ll * ll,
-                self.I_body_z + 4.0 * mp * (lw * lw + ll * ll) + 4.0 * self.I_rotor)
-
-    @property
-    def hover_thrust(self) -> float:
-        """Thrust of one rotor in hover, N."""
-        return self.mass * self.g / 4.0
-
-    @property
-    def omega_max(self) -> float:
-        """Rotor speed at f_max, rad/s."""
-        return math.sqrt(self.f_max / self.k_f)
-
-
-HUMMINGBIRD = PlantParams()
-_J = HUMMINGBIRD.inertia
-
-
-@dataclass(frozen=True)
-class ModelParams:
-    """The airframe as the controller and the detector model it (defaults: the plant's), the
-    first fields of their parameter sets."""
-
-    mass: float = param(HUMMINGBIRD.mass, "kg", "total mass m", 0.0, lo_open=True)
-    J_x: float = param(_J[0], "kg.m2", "total inertia about body x", 0.0, lo_open=True)
-    J_y: float = param(_J[1], "kg.m2", "total inertia about body y", 0.0, lo_open=True)
-    J_z: float = param(_J[2], "kg.m2", "total inertia about body z", 0.0, lo_open=True)
-    l_w: float = param(HUMMINGBIRD.l_w, "m", "lateral rotor offset l_w", 0.0, lo_open=True)
-    l_l: float = param(HUMMINGBIRD.l_l, "m", "longitudinal rotor offset l_l", 0.0, lo_open=True)
-    mu: float = param(HUMMINGBIRD.mu, "m", "torque-to-thrust ratio mu", 0.0, lo_open=True)
-    f_max: float = param(HUMMINGBIRD.f_max, "N", "largest thrust of one rotor", 0.0, lo_open=True)
-    k_f: float = param(HUMMINGBIRD.k_f, "N/(rad/s)2", "thrust coefficient", 0.0, lo_open=True)
-    I_rotor: float = param(HUMMINGBIRD.I_rotor, "kg.m2", "propeller spin inertia", 0.0)
-    g: float = param(HUMMINGBIRD.g, "m/s2", "gravitational acceleration", 0.0)
-    drag_xy: float = param(HUMMINGBIRD.drag_x, "N.s/m", "translational drag, horizontal", 0.0)
-    drag_z: float = param(HUMMINGBIRD.drag_z, "N.s/m", "translational drag, vertical", 0.0)
-    drag_pq: float = param(HUMMINGBIRD.drag_p, "N.m.s/rad", "rotational damping, roll/pitch", 0.0)
-    drag_r: float = param(HUMMINGBIRD.drag_r, "N.m.s/rad", "rotational damping, yaw", 0.0)
+__all__ = ["Plant", "PlantConstants", "constants", "derivative", "advance", "outputs", "IN",
+           "OUT"]
 
 _IN = (vector("thrust_cmd", 4, "N", "commanded thrust of rotor {i}", start=0.0)
        + vector("alpha", 4, "1", "loss of effectiveness of rotor {i} (0 healthy, 1 lost)",
@@ -112,15 +37,147 @@ _OUT = (vector("eta", 3, "rad", "Euler angle {i} (phi, theta, psi)")
         + vector("thrust", 4, "N", "actual thrust of rotor {i}")
         + vector("rotor_speed", 4, "rad/s", "speed of rotor {i}")
         + vector("omega", 3, "rad/s", "body angular velocity {i} (p, q, r)"))
+#: index constants of the inputs and outputs
+IN, OUT = layout(_IN), layout(_OUT)
+
+
+class PlantConstants(NamedTuple):
+    """What :func:`derivative` and :func:`advance` need of :class:`.airframe.PlantParams`."""
+
+    inv_m: float        # 1/kg
+    jx: float           # kg m^2, total inertia
+    jy: float
+    jz: float
+    l_w: float          # m
+    l_l: float          # m
+    mu: float           # m
+    drag_x: float       # N s/m
+    drag_y: float
+    drag_z: float
+    drag_p: float       # N m s/rad
+    drag_q: float
+    drag_r: float
+    g: float            # m/s^2
+    f_max: float        # N
+    tau_up: float       # s
+    tau_down: float     # s
+    lag: bool           # any motor lag
+    ip_kf: float        # I_p / sqrt(k_f): spin momentum per sqrt(N)
+    k_f: float          # N/(rad/s)^2
+    n_substeps: int
+
+
+def constants(p: PlantParams) -> PlantConstants:
+    """The plant's constants for parameters ``p``."""
+    jx, jy, jz = p.inertia
+    return PlantConstants(1.0 / p.mass, jx, jy, jz, p.l_w, p.l_l, p.mu, p.drag_x, p.drag_y,
+                          p.drag_z, p.drag_p, p.drag_q, p.drag_r, p.g, p.f_max, p.tau_up,
+                          p.tau_down, p.tau_up > 0.0 or p.tau_down > 0.0,
+                          p.I_rotor / math.sqrt(p.k_f), p.k_f, p.n_substeps)
+
+
+def derivative(s, fe, h_rotor: float, wf, wm, c: PlantConstants) -> list:
+    """d/dt of the 12 states ``s`` of eq. (31) for delivered thrusts ``fe`` (N), the rotors'
+    net spin momentum ``h_rotor`` (kg m^2/s), the wind force ``wf`` (N, NED) and moment ``wm``
+    (N m, body).
+
+    Written out in floats with every sine and cosine taken once: the same terms as
+    ``rigidbody.body_rates``, ``gyro``, ``hdot_omega``, ``h_times`` and ``body_z_axis`` (a test
+    checks the two forms agree).
+    """
+    phi, theta, psi = s[0], s[1], s[2]
+    phid, thetad, psid = s[6], s[7], s[8]
+    vx, vy, vz = s[9], s[10], s[11]
+    jx, jy, jz = c.jx, c.jy, c.jz
+    f1, f2, f3, f4 = fe
+    sp, cp = math.sin(phi), math.cos(phi)
+    st, ct = math.sin(theta), math.cos(theta)
+    ss, cs = math.sin(psi), math.cos(psi)
+    tt = st / ct
+    # body rates, omega = H^-1 eta_dot (eq. 5)
+    pr = phid - st * psid
+    qr = cp * thetad + sp * ct * psid
+    rr = -sp * thetad + cp * ct * psid
+    # eq. (3) with tau_eta of eq. (4), P of eq. (4) and f_eta = D_eta + d_eta (body rates)
+    wdx = ((f2 + f3 - f1 - f4) * c.l_w - qr * rr * (jz - jy) - qr * h_rotor
+           - c.drag_p * pr + wm[0]) / jx
+    wdy = ((f1 + f2 - f3 - f4) * c.l_l - pr * rr * (jx - jz) + pr * h_rotor
+           - c.drag_q * qr + wm[1]) / jy
+    wdz = ((f2 - f1 + f4 - f3) * c.mu - pr * qr * (jy - jx) - c.drag_r * rr + wm[2]) / jz
+    # eq. (6): eta_ddot = H_dot omega + H omega_dot
+    sb = sp * wdy + cp * wdz
+    inv_m = c.inv_m
+    thrust = (f1 + f2 + f3 + f4) * inv_m  # u = -thrust, eq. (1)
+    return [phid, thetad, psid, vx, vy, vz,
+            phid * thetad * tt + thetad * psid / ct + wdx + sb * tt,
+            -phid * psid * ct + cp * wdy - sp * wdz,
+            phid * thetad / ct + thetad * psid * tt + sb / ct,
+            -thrust * (cs * st * cp + ss * sp) + (wf[0] - c.drag_x * vx) * inv_m,
+            -thrust * (ss * st * cp - cs * sp) + (wf[1] - c.drag_y * vy) * inv_m,
+            -thrust * (ct * cp) + (wf[2] - c.drag_z * vz) * inv_m + c.g]
+
+
+def _stage(f0, fcmd, kexp, eff, ip_kf: float):
+    """Motor thrusts at a stage time (exact first-order lag), delivered thrusts, momentum."""
+    fe = [0.0, 0.0, 0.0, 0.0]
+    h = 0.0
+    for i in range(4):
+        fi = fcmd[i] + (f0[i] - fcmd[i]) * kexp[i]
+        fe[i] = eff[i] * fi
+        h -= YAW_SIGN[i] * eff[i] * ip_kf * math.sqrt(fi)
+    return fe, h
+
+
+def advance(s: list, f: list, u, dt: float, c: PlantConstants) -> tuple[list, list]:
+    """One step of ``dt`` from state ``s`` and motor thrusts ``f`` with the inputs ``u`` held:
+    RK4 on eq. (31), the motors' first-order lag solved exactly at each stage time (the command
+    is held over the step, so the thrust approaches it monotonically). Returns the new
+    ``(s, f)``; commands are clipped to [0, f_max] and alpha to [0, 1] (a damaged rotor delivers
+    (1 - alpha) of its thrust, reaction torque and spin momentum)."""
+    fmax = c.f_max
+    fcmd = [min(max(v, 0.0), fmax) for v in u[IN.thrust_cmd:IN.thrust_cmd + 4]]
+    eff = [1.0 - min(max(a, 0.0), 1.0) for a in u[IN.alpha:IN.alpha + 4]]
+    wf = u[IN.wind_force:IN.wind_force + 3]
+    wm = u[IN.wind_moment:IN.wind_moment + 3]
+    lag = c.lag
+    if not lag:
+        f = fcmd
+    h = dt / c.n_substeps
+    hh, h6 = 0.5 * h, h / 6.0
+    ip_kf = c.ip_kf
+    for _ in range(c.n_substeps):
+        taus = [(c.tau_up if v > fi else c.tau_down) if lag else 0.0 for v, fi in zip(fcmd, f)]
+        k_half = [math.exp(-hh / tau) if tau > 0.0 else 0.0 for tau in taus]
+        k_full = [k * k for k in k_half]
+        fe0, h0 = _stage(f, fcmd, (1.0, 1.0, 1.0, 1.0), eff, ip_kf)
+        fe1, h1 = _stage(f, fcmd, k_half, eff, ip_kf)
+        fe2, h2 = _stage(f, fcmd, k_full, eff, ip_kf)
+        k1 = derivative(s, fe0, h0, wf, wm, c)
+        k2 = derivative([a + hh * b for a, b in zip(s, k1)], fe1, h1, wf, wm, c)
+        k3 = derivative([a + hh * b for a, b in zip(s, k2)], fe1, h1, wf, wm, c)
+        k4 = derivative([a + h * b for a, b in zip(s, k3)], fe2, h2, wf, wm, c)
+        s = [a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
+        f = [v + (fi - v) * k for v, fi, k in zip(fcmd, f, k_full)]
+    return s, [min(max(fi, 0.0), fmax) for fi in f]
+
+
+def outputs(s, f, u, c: PlantConstants) -> list:
+    """The outputs for state ``s``, motor thrusts ``f`` and inputs ``u`` (in ``OUTPUTS`` order):
+    the measured state (C = I, eq. 32), delivered thrusts, rotor speeds, body rates."""
+    alpha = [min(max(a, 0.0), 1.0) for a in u[IN.alpha:IN.alpha + 4]]
+    thrust = [(1.0 - a) * fi for a, fi in zip(alpha, f)]
+    speed = [math.sqrt(max(fi, 0.0) / c.k_f) for fi in f]
+    omega = body_rates(s[0], s[1], s[6], s[7], s[8])
+    return [*s, *thrust, *speed, *omega]
 
 
 class Plant(Component):
     """The quadrotor of eqs. (1)-(7) with limited, lagged, possibly damaged rotors.
 
-    Inputs are ``thrust_cmd[1..4]`` (clipped to [0, f_max]), ``alpha[1..4]`` (clipped to [0, 1];
-    the rotor delivers (1 - alpha) of its thrust and of its reaction torque), wind force (NED)
-    and wind moment (body). Outputs: the measured state (C = I, eq. 32), actual rotor thrusts,
-    rotor speeds and body rates.
+    Inputs are ``thrust_cmd[1..4]`` (clipped to [0, f_max]), ``alpha[1..4]`` (in [0, 1]; the
+    rotor delivers (1 - alpha) of its thrust and of its reaction torque), wind force (NED) and
+    wind moment (body). Outputs: the measured state (C = I, eq. 32), actual rotor thrusts, rotor
+    speeds and body rates.
     """
 
     NAME = "plant"
@@ -139,12 +196,7 @@ class Plant(Component):
 
     def __init__(self, params: PlantParams | None = None):
         super().__init__(params)
-        p = self.params
-        self._m = p.mass
-        self._inv_m = 1.0 / p.mass
-        self._J = p.inertia
-        self._lag = p.tau_up > 0.0 or p.tau_down > 0.0
-        self._ip_kf = p.I_rotor / math.sqrt(p.k_f)
+        self.c = constants(self.params)
         self.x = [0.0] * 12
         self.f = [0.0] * 4
         self.reset()
@@ -155,120 +207,12 @@ class Plant(Component):
         self.f = [p.hover_thrust] * 4  # the motors start spinning at hover thrust
         self.update_outputs()
 
-    def _deriv(self, s, fe, h_rotor, wf, wm):
-        """d/dt of the 12 states of eq. (31) for delivered thrusts ``fe`` (N) and the rotors'
-        net spin momentum ``h_rotor`` (kg m^2/s).
-
-        Written out in floats with every sine and cosine taken once (the same terms as
-        ``rigidbody.body_rates``, ``gyro``, ``hdot_omega``, ``h_times`` and ``body_z_axis``; a
-        test checks the two forms agree).
-        """
-        p = self.params
-        phi, theta, psi = s[0], s[1], s[2]
-        phid, thetad, psid = s[6], s[7], s[8]
-        vx, vy, vz = s[9], s[10], s[11]
-        jx, jy, jz = self._J
-        f1, f2, f3, f4 = fe
-        sp, cp = math.sin(phi), math.cos(phi)
-        st, ct = math.sin(theta), math.cos(theta)
-        ss, cs = math.sin(psi), math.cos(psi)
-        tt = st / ct
-        # body rates, omega = H^-1 eta_dot (eq. 5)
-        pr = phid - st * psid
-        qr = cp * thetad + sp * ct * psid
-        rr = -sp * thetad + cp * ct * psid
-        # eq. (3) with tau_eta of eq. (4), P of eq. (4) and f_eta = D_eta + d_eta (body rates)
-        wdx = ((f2 + f3 - f1 - f4) * p.l_w - qr * rr * (jz - jy) - qr * h_rotor
-               - p.drag_p * pr + wm[0]) / jx
-        wdy = ((f1 + f2 - f3 - f4) * p.l_l - pr * rr * (jx - jz) + pr * h_rotor
-               - p.drag_q * qr + wm[1]) / jy
-        wdz = ((f2 - f1 + f4 - f3) * p.mu - pr * qr * (jy - jx) - p.drag_r * rr + wm[2]) / jz
-        # eq. (6): eta_ddot = H_dot omega + H omega_dot
-        sb = sp * wdy + cp * wdz
-        thrust = (f1 + f2 + f3 + f4) * self._inv_m  # u = -thrust, eq. (1)
-        inv_m = self._inv_m
-        return [phid, thetad, psid, vx, vy, vz,
-                phid * thetad * tt + thetad * psid / ct + wdx + sb * tt,
-                -phid * psid * ct + cp * wdy - sp * wdz,
-                phid * thetad / ct + thetad * psid * tt + sb / ct,
-                -thrust * (cs * st * cp + ss * sp) + (wf[0] - p.drag_x * vx) * inv_m,
-                -thrust * (ss * st * cp - cs * sp) + (wf[1] - p.drag_y * vy) * inv_m,
-                -thrust * (ct * cp) + (wf[2] - p.drag_z * vz) * inv_m + p.g]
-
-    def _deriv_reference(self, s, fe, h_rotor, wf, wm):
-        """The same derivative through the shared helpers of ``rigidbody`` (tests only)."""
-        p = self.params
-        phi, theta, psi = s[0], s[1], s[2]
-        phid, thetad, psid = s[6], s[7], s[8]
-        jx, jy, jz = self._J
-        tx, ty, tz = ((fe[1] + fe[2] - fe[0] - fe[3]) * p.l_w, (fe[0] + fe[1] - fe[2] - fe[3]) * p.l_l,
-                      (fe[1] - fe[0] + fe[3] - fe[2]) * p.mu)
-        pr, qr, rr = body_rates(phi, theta, phid, thetad, psid)
-        px, py, pz = gyro(pr, qr, rr, jx, jy, jz, h_rotor)
-        w = ((tx - px - p.drag_p * pr + wm[0]) / jx, (ty - py - p.drag_q * qr + wm[1]) / jy,
-             (tz - pz - p.drag_r * rr + wm[2]) / jz)
-        a = hdot_omega(phi, theta, phid, thetad, psid)
-        b = h_times(phi, theta, *w)
-        z = body_z_axis(phi, theta, psi)
-        m, thrust = self._m, sum(fe)
-        return [phid, thetad, psid, s[9], s[10], s[11], a[0] + b[0], a[1] + b[1], a[2] + b[2],
-                (-thrust * z[0] - p.drag_x * s[9] + wf[0]) / m,
-                (-thrust * z[1] - p.drag_y * s[10] + wf[1]) / m,
-                (-thrust * z[2] - p.drag_z * s[11] + wf[2]) / m + p.g]
-
-    def _stage(self, f0, fcmd, kexp, eff):
-        """Motor thrusts at a stage time (exact first-order lag), delivered thrusts, momentum."""
-        fe = [0.0, 0.0, 0.0, 0.0]
-        h = 0.0
-        ip_kf = self._ip_kf
-        for i in range(4):
-            fi = fcmd[i] + (f0[i] - fcmd[i]) * kexp[i]
-            fe[i] = eff[i] * fi
-            h -= YAW_SIGN[i] * eff[i] * ip_kf * math.sqrt(fi)
-        return fe, h
-
     def step(self, t: float, dt: float) -> None:
-        """RK4 on eq. (31); the motors' first-order lag is solved exactly at each stage time
-        (the command is held over the step, so the thrust approaches it monotonically)."""
-        p = self.params
-        u = self.u
-        fmax = p.f_max
-        fcmd = [min(max(c, 0.0), fmax) for c in u[0:4]]
-        eff = [1.0 - min(max(a, 0.0), 1.0) for a in u[4:8]]
-        wf = u[8:11]
-        wm = u[11:14]
-        s = self.x
-        f = self.f if self._lag else fcmd
-        h = dt / p.n_substeps
-        deriv = self._deriv
-        hh, h6 = 0.5 * h, h / 6.0
-        for _ in range(p.n_substeps):
-            taus = [(p.tau_up if c > fi else p.tau_down) if self._lag else 0.0
-                    for c, fi in zip(fcmd, f)]
-            k_half = [math.exp(-hh / tau) if tau > 0.0 else 0.0 for tau in taus]
-            k_full = [k * k for k in k_half]
-            fe0, h0 = self._stage(f, fcmd, (1.0, 1.0, 1.0, 1.0), eff)
-            fe1, h1 = self._stage(f, fcmd, k_half, eff)
-            fe2, h2 = self._stage(f, fcmd, k_full, eff)
-            k1 = deriv(s, fe0, h0, wf, wm)
-            k2 = deriv([a + hh * b for a, b in zip(s, k1)], fe1, h1, wf, wm)
-            k3 = deriv([a + hh * b for a, b in zip(s, k2)], fe1, h1, wf, wm)
-            k4 = deriv([a + h * b for a, b in zip(s, k3)], fe2, h2, wf, wm)
-            s = [a + h6 * (b1 + 2.0 * (b2 + b3) + b4)
-                 for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
-            f = [c + (fi - c) * k for c, fi, k in zip(fcmd, f, k_full)]
-        self.x = s
-        self.f = [min(max(fi, 0.0), fmax) for fi in f]
+        self.x, self.f = advance(self.x, self.f, self.u, dt, self.c)
         self.update_outputs()
 
     def update_outputs(self) -> None:
-        p = self.params
-        x = self.x
-        alpha = [min(max(a, 0.0), 1.0) for a in self.u[4:8]]
-        thrust = [(1.0 - a) * f for a, f in zip(alpha, self.f)]
-        speed = [math.sqrt(max(f, 0.0) / p.k_f) for f in self.f]
-        omega = body_rates(x[0], x[1], x[6], x[7], x[8])
-        self.y = [*x, *thrust, *speed, *omega]
+        self.y = outputs(self.x, self.f, self.u, self.c)
 
     def get_state(self) -> dict:
         return {"x": list(self.x), "f": list(self.f), "u": list(self.u)}

@@ -13,21 +13,22 @@ import math
 
 __all__ = [
     "YAW_SIGN",
-    "ROTOR_XY",
+    "ROLL_SIGN",
+    "PITCH_SIGN",
     "body_rates",
     "hdot_omega",
     "h_times",
     "gyro",
     "body_z_axis",
-    "rotor_torques",
     "mixer",
-    "tilt_angle",
 ]
 
 #: sign of each rotor's yaw reaction torque, eq. (4): tau_psi = (-f1 + f2 - f3 + f4) mu
 YAW_SIGN = (-1.0, 1.0, -1.0, 1.0)
-#: signs of each rotor's (x, y) position: front-right, front-left, rear-left, rear-right
-ROTOR_XY = ((1.0, 1.0), (1.0, -1.0), (-1.0, -1.0), (-1.0, 1.0))
+#: sign of each rotor's roll torque, eq. (4): tau_phi = (-f1 + f2 + f3 - f4) l_w
+ROLL_SIGN = (-1.0, 1.0, 1.0, -1.0)
+#: sign of each rotor's pitch torque, eq. (4): tau_theta = (f1 + f2 - f3 - f4) l_l
+PITCH_SIGN = (1.0, 1.0, -1.0, -1.0)
 
 
 def body_rates(phi: float, theta: float, phid: float, thetad: float, psid: float):
@@ -80,11 +81,6 @@ def body_z_axis(phi: float, theta: float, psi: float):
     return cs * st * cp + ss * sp, ss * st * cp - cs * sp, ct * cp
 
 
-def rotor_torques(f1: float, f2: float, f3: float, f4: float, lw: float, ll: float, mu: float):
-    """tau_eta of eq. (4), N m, from the four rotor thrusts, N."""
-    return ((f2 + f3 - f1 - f4) * lw, (f1 + f2 - f3 - f4) * ll, (f2 - f1 + f4 - f3) * mu)
-
-
 def mixer(lw: float, ll: float, mu: float):
     """The 4x4 map from rotor thrusts to (total thrust T = -u, tau_phi, tau_theta, tau_psi).
 
@@ -96,9 +92,3 @@ def mixer(lw: float, ll: float, mu: float):
             (-lw, lw, lw, -lw),
             (ll, ll, -ll, -ll),
             (-mu, mu, -mu, mu))
-
-
-def tilt_angle(phi: float, theta: float) -> float:
-    """Angle between the body z axis and the vertical, rad."""
-    c = math.cos(phi) * math.cos(theta)
-    return math.acos(max(-1.0, min(1.0, c)))

@@ -14,10 +14,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .base import Component, ParameterError, param, vector, Var
+from .errors import ParameterError
+from .interface import Component, Var, layout, vector
+from .params import param
 
 __all__ = ["TrajectoryParams", "Trajectory", "SQUARE", "MAX_WAYPOINTS", "final_waypoint",
-           "waypoints"]
+           "waypoints", "OUT"]
 
 #: number of waypoint slots in the parameters
 MAX_WAYPOINTS = 8
@@ -85,6 +87,8 @@ _OUT = (vector("pos_ref", 3, "m", "reference position, NED component {i}")
         + vector("acc_ref", 3, "m/s2", "reference acceleration, NED component {i}")
         + (Var("yaw_ref", "rad", "reference yaw angle psi_ref"),
            Var("waypoint", "", "index of the current target waypoint (1-based)", "Integer", 1)))
+#: index constants of the outputs
+OUT = layout(_OUT)
 
 
 class Trajectory(Component):

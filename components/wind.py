@@ -17,9 +17,10 @@ import math
 import random
 from dataclasses import dataclass
 
-from .base import Component, param, vector
+from .interface import Component, layout, vector
+from .params import param
 
-__all__ = ["WindParams", "Wind", "CALM", "gust_shape"]
+__all__ = ["WindParams", "Wind", "CALM", "gust_shape", "OUT"]
 
 
 @dataclass(frozen=True)
@@ -53,6 +54,8 @@ def gust_shape(t: float, start: float, duration: float) -> float:
 
 _OUT = (vector("wind_force", 3, "N", "wind force, NED component {i}")
         + vector("wind_moment", 3, "N.m", "wind moment, body component {i}"))
+#: index constants of the outputs
+OUT = layout(_OUT)
 
 
 class Wind(Component):

@@ -1,12 +1,13 @@
-"""The components as FMI 2.0 co-simulation FMUs (pythonfmu): build and validation API.
+"""The components as FMI 2.0 co-simulation FMUs (pythonfmu): build and validation.
 
-``build_fmus(out_dir="build/fmus", names=None) -> list[Path]`` and
-``validate_fmus(paths) -> dict[Path, list[str]]`` (see :mod:`.build`). The ``quadfdi_*.py``
-modules here are the FMU wrappers; they run only inside an FMU.
+:func:`build_fmus`, :func:`ensure_fmus` and :func:`validate_fmus` (see :mod:`.build`);
+:mod:`.adapter` is the FMI adapter each FMU ships (with :mod:`.pythonfmu07`, the native layer's
+workarounds) and :mod:`.wrapper` the one template of the module pythonfmu loads.
 """
 from __future__ import annotations
 
-__all__ = ["FMU_NAMES", "BuildError", "build_fmus", "validate_fmus"]
+__all__ = ["FMU_NAMES", "BuildError", "build_fmus", "ensure_fmus", "validate_fmus",
+           "default_fmu_dir"]
 
 
 def __getattr__(name: str):

@@ -1,29 +1,30 @@
-"""Build and validate the FMUs: one self-contained FMI 2.0 co-simulation FMU per component.
+"""Build and validate the FMUs: one self-contained FMI 2.0 co-simulation FMU per registered
+component.
 
-    python -m quadfdi.fmus.build [--out DIR] [--no-validate] [NAME ...]
+    quadfdi build [--out DIR] [--force] [NAME ...]      (build what is missing or stale)
+    quadfdi validate FMU ...
 
 ``<out>/<name>.fmu`` (the SSD's ``resources/<name>.fmu``) carries in ``resources/``::
 
-    quadfdi_<name>.py               the wrapper; pythonfmu imports it by this name
-    quadfdi_fmu_support_<tag>.py    fmus/quadfdi_fmu_support.py
+    quadfdi_<name>.py               the wrapper (fmus/wrapper.py's template); pythonfmu imports it
+    quadfdi_fmu_<tag>/              fmus/adapter.py and fmus/pythonfmu07.py: the FMI adapter
     quadfdi_components_<tag>/       a copy of components/*.py
-    quadfdi_fmu.json                the two names above, the component, the build's digest
+    quadfdi_fmu.json                the two package names, the component, the build's digest
     requirements.txt                the third-party packages the component imports
     pythonfmu/                      pythonfmu's Python side (added by its builder)
 
 ``<tag>`` is ``<name>_<digest>``, the digest covering everything shipped, so neither another FMU
 (of this build or another), nor a host that imported ``quadfdi`` or a ``components`` package,
-can shadow an FMU's code. Each FMU is built by pythonfmu's ``FmuBuilder`` in a child process
-(the builder changes ``sys.path`` and ``sys.modules``), with the flags of ``pythonfmu build
---no-variable-step --handle-state --serialize-state``, and then completed by
-:func:`.model_description.finish_fmu` (units, exact start values, ranges, model structure).
+can shadow an FMU's code. The digest also tells a built FMU from a stale one (:func:`stale_fmus`).
+Each FMU is built by pythonfmu's ``FmuBuilder`` in a child process (the builder changes
+``sys.path`` and ``sys.modules``), with the flags of ``pythonfmu build --no-variable-step
+--handle-state --serialize-state``, and then completed by :func:`.model_description.finish_fmu`
+(units, exact start values, ranges, model structure).
 """
 from __future__ import annotations
 
-import argparse
 import ast
 import hashlib
-import importlib
 import importlib.metadata
 import json
 import os
@@ -39,13 +40,19 @@ from pathlib import Path
 from typing import Iterable, Sequence
 from xml.etree import ElementTree as ET
 
-__all__ = ["FMU_NAMES", "BuildError", "build_fmus", "validate_fmus", "main"]
+from ..components import component_class, component_names
+from ..components.errors import QuadfdiError
+from .wrapper import wrapper_module, wrapper_source
 
-#: the components that have an FMU wrapper, in SSD order
-FMU_NAMES = ("plant", "controller", "detector", "trajectory", "wind")
+__all__ = ["FMU_NAMES", "BuildError", "default_fmu_dir", "fmu_digest", "stale_fmus",
+           "ensure_fmus", "build_fmus", "validate_fmus", "create_command_parser",
+           "create_validate_parser"]
+
+#: the components that become FMUs: every registered one, in SSD order
+FMU_NAMES = component_names()
 
 _HERE = Path(__file__).resolve().parent
-_SUPPORT = _HERE / "quadfdi_fmu_support.py"
+_ADAPTER_FILES = ("adapter.py", "pythonfmu07.py")
 _NAMES_FILE = "quadfdi_fmu.json"
 # pythonfmu's FMI2_MODEL_OPTIONS: what these FMUs can do
 _OPTIONS = {
@@ -58,8 +65,24 @@ _OPTIONS = {
 }
 
 
-class BuildError(RuntimeError):
+class BuildError(QuadfdiError, RuntimeError):
     """An FMU could not be built; the message names it and carries the builder's output."""
+
+    exit_code = 1  # ``quadfdi build``: a build that failed, not a bad input
+
+
+def default_fmu_dir() -> Path:
+    """Where the project's FMUs are built and looked for: ``$QUADFDI_FMU_DIR`` if set, else
+    ``build/fmus`` of the checkout (an editable install), else a cache folder of the user's
+    (``$XDG_CACHE_HOME/quadfdi/fmus``, default ``~/.cache``) for an installed package."""
+    env = os.environ.get("QUADFDI_FMU_DIR")
+    if env:
+        return Path(env)
+    root = _HERE.parent
+    if (root / "pyproject.toml").is_file():
+        return root / "build" / "fmus"
+    cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return cache / "quadfdi" / "fmus"
 
 
 def _components_dir() -> Path:
@@ -67,16 +90,11 @@ def _components_dir() -> Path:
     return Path(components.__file__).resolve().parent
 
 
-def _component_module(name: str) -> str:
-    from ..components import component_class
-    return component_class(name).__module__.rsplit(".", 1)[-1]
-
-
-# --- requirements ---------------------------------------------------------------------------
-def _imports(path: Path) -> tuple[set[str], set[str]]:
-    """(top-level absolute imports, sibling modules imported relatively) anywhere in ``path``."""
+# --- what an FMU ships ------------------------------------------------------------------------
+def _imports(text: str, where: str) -> tuple[set[str], set[str]]:
+    """(top-level absolute imports, sibling modules imported relatively) anywhere in ``text``."""
     absolute, relative = set(), set()
-    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+    for node in ast.walk(ast.parse(text, where)):
         if isinstance(node, ast.Import):
             absolute.update(a.name.split(".")[0] for a in node.names)
         elif isinstance(node, ast.ImportFrom):
@@ -89,19 +107,20 @@ def _imports(path: Path) -> tuple[set[str], set[str]]:
     return absolute, relative
 
 
-def _third_party(name: str) -> list[str]:
-    """Requirement lines for what the wrapper, the support module and the component import."""
+def _third_party(name: str, wrapper: str) -> list[str]:
+    """Requirement lines for what the wrapper, the adapter and the component import."""
     pkg = _components_dir()
-    todo = ["__init__", "base", _component_module(name)]
+    todo = ["__init__", "instance", component_class(name).__module__.rsplit(".", 1)[-1]]
     seen: set[str] = set()
-    found, _ = _imports(_SUPPORT)
-    found |= _imports(_HERE / f"quadfdi_{name}.py")[0]
+    found = _imports(wrapper, "wrapper")[0]
+    for f in _ADAPTER_FILES:
+        found |= _imports((_HERE / f).read_text(), f)[0]
     while todo:
         mod = todo.pop()
         if mod in seen or not (pkg / f"{mod}.py").exists():
             continue
         seen.add(mod)
-        absolute, relative = _imports(pkg / f"{mod}.py")
+        absolute, relative = _imports((pkg / f"{mod}.py").read_text(), f"{mod}.py")
         found |= absolute
         todo.extend(relative)
     found -= set(sys.stdlib_module_names) | {"__future__", "pythonfmu"}
@@ -119,41 +138,82 @@ def _third_party(name: str) -> list[str]:
     return lines
 
 
-# --- staging --------------------------------------------------------------------------------
-def _stage(name: str, root: Path) -> Path:
-    """The folder from which ``name``'s FMU is built: wrapper, support, components, names."""
-    wrapper = _HERE / f"quadfdi_{name}.py"
-    if not wrapper.exists():
-        raise BuildError(f"no FMU wrapper {wrapper} for component {name!r}; "
-                         f"known: {', '.join(FMU_NAMES)}")
-    comp_files = sorted(p for p in _components_dir().glob("*.py"))
-    reqs = _third_party(name)
+def _contents(name: str) -> dict:
+    """Everything ``name``'s FMU ships from this tree, and the digest over it."""
+    if name not in FMU_NAMES:
+        raise BuildError(f"no FMU named {name!r}; known: {', '.join(FMU_NAMES)}")
+    import pythonfmu
+
+    from .pythonfmu07 import check_version
+
+    try:
+        check_version(pythonfmu.__version__)
+    except RuntimeError as e:
+        raise BuildError(str(e)) from None
+    module = sys.modules[component_class(name).__module__]
+    summary = " ".join((module.__doc__ or name).strip().split("\n\n")[0].split())
+    wrapper = wrapper_source(name, summary)
+    comp_files = sorted(_components_dir().glob("*.py"))
+    reqs = _third_party(name, wrapper)
     requirements = ("\n".join(reqs) + "\n") if reqs else \
         f"# the {name} FMU imports only the Python standard library\n"
-    import pythonfmu
     digest = hashlib.sha256()
-    for p in [wrapper, _SUPPORT, *comp_files]:
+    digest.update(b"wrapper\0" + wrapper.encode() + b"\0")
+    for p in [*(_HERE / f for f in _ADAPTER_FILES), *comp_files]:
         digest.update(p.name.encode() + b"\0" + p.read_bytes() + b"\0")
     digest.update(f"pythonfmu {pythonfmu.__version__}\0{requirements}".encode())
-    tag = f"{name}_{digest.hexdigest()[:10]}"
+    return {"wrapper": wrapper, "components": comp_files, "requirements": requirements,
+            "digest": digest.hexdigest(), "pythonfmu": pythonfmu.__version__}
+
+
+def fmu_digest(name: str) -> str:
+    """The digest an FMU of ``name`` built from this tree now would carry."""
+    return _contents(name)["digest"]
+
+
+def _built_digest(path: Path) -> str | None:
+    """The digest recorded in a built FMU, or None when it cannot be read."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            return json.loads(zf.read(f"resources/{_NAMES_FILE}")).get("digest")
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+
+
+def stale_fmus(folder: str | os.PathLike, names: Iterable[str] | None = None) -> list[str]:
+    """The names among ``names`` (default all) whose FMU in ``folder`` is missing or was built
+    from other sources than this tree's."""
+    folder = Path(folder)
+    return [n for n in (FMU_NAMES if names is None else names)
+            if _built_digest(folder / f"{n}.fmu") != fmu_digest(n)]
+
+
+def _stage(name: str, root: Path) -> Path:
+    """The folder from which ``name``'s FMU is built: wrapper, adapter, components, names."""
+    c = _contents(name)
+    tag = f"{name}_{c['digest'][:10]}"
     names = {
         "component": name,
-        "support": f"quadfdi_fmu_support_{tag}",
+        "fmu_package": f"quadfdi_fmu_{tag}",
         "components": f"quadfdi_components_{tag}",
-        "digest": digest.hexdigest(),
-        "guid": str(uuid.uuid5(uuid.NAMESPACE_URL, f"quadfdi-fmu:{digest.hexdigest()}")),
-        "pythonfmu": pythonfmu.__version__,
+        "digest": c["digest"],
+        "guid": str(uuid.uuid5(uuid.NAMESPACE_URL, f"quadfdi-fmu:{c['digest']}")),
+        "pythonfmu": c["pythonfmu"],
     }
     stage = root / name
     stage.mkdir(parents=True)
-    shutil.copy2(wrapper, stage / wrapper.name)
-    shutil.copy2(_SUPPORT, stage / f"{names['support']}.py")
+    (stage / f"{wrapper_module(name)}.py").write_text(c["wrapper"])
+    adapter = stage / names["fmu_package"]
+    adapter.mkdir()
+    (adapter / "__init__.py").write_text('"""This FMU\'s FMI adapter (quadfdi fmus/)."""\n')
+    for f in _ADAPTER_FILES:
+        shutil.copy2(_HERE / f, adapter / f)
     pkg = stage / names["components"]
     pkg.mkdir()
-    for p in comp_files:
+    for p in c["components"]:
         shutil.copy2(p, pkg / p.name)
     (stage / _NAMES_FILE).write_text(json.dumps(names, indent=2) + "\n")
-    (stage / "requirements.txt").write_text(requirements)
+    (stage / "requirements.txt").write_text(c["requirements"])
     return stage
 
 
@@ -164,7 +224,7 @@ def _build_staged(stage: Path, dest: Path) -> None:
     from .model_description import finish_fmu
 
     names = json.loads((stage / _NAMES_FILE).read_text())
-    script = stage / f"quadfdi_{names['component']}.py"
+    script = stage / f"{wrapper_module(names['component'])}.py"
     files = [p for p in stage.iterdir() if p != script and p.name != "__pycache__"]
     FmuBuilder.build_FMU(script, dest=dest, project_files=files, **_OPTIONS)
     slave = get_model_class(script)(instance_name="quadfdi-build", resources=str(stage))
@@ -188,9 +248,10 @@ def _build_one(name: str, out: Path, stage: Path) -> Path:
     return final
 
 
-def build_fmus(out_dir: str | os.PathLike = "build/fmus",
+def build_fmus(out_dir: str | os.PathLike | None = None,
                names: Iterable[str] | None = None) -> list[Path]:
-    """Build ``<out_dir>/<name>.fmu`` for each of ``names`` (default: :data:`FMU_NAMES`).
+    """Build ``<out_dir>/<name>.fmu`` (default :func:`default_fmu_dir`) for each of ``names``
+    (default: :data:`FMU_NAMES`).
 
     Returns the FMU paths in the order of ``names``. Raises :class:`BuildError` naming the
     FMU and carrying the builder's message; an FMU that failed leaves no file behind.
@@ -200,7 +261,7 @@ def build_fmus(out_dir: str | os.PathLike = "build/fmus",
     if unknown:
         raise BuildError(f"no FMU named {', '.join(map(repr, unknown))}; "
                          f"known: {', '.join(FMU_NAMES)}")
-    out = Path(out_dir).resolve()  # the builder runs in the staging folder
+    out = Path(out_dir if out_dir is not None else default_fmu_dir()).resolve()
     out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="quadfdi_fmus_") as tmp:
         # staging parses the components with ast: in this thread only (CPython 3.11's ast
@@ -209,6 +270,15 @@ def build_fmus(out_dir: str | os.PathLike = "build/fmus",
         with ThreadPoolExecutor(max_workers=max(1, min(len(names), os.cpu_count() or 1))) as ex:
             futures = [ex.submit(_build_one, n, out, st) for n, st in zip(names, stages)]
             return [f.result() for f in futures]
+
+
+def ensure_fmus(out_dir: str | os.PathLike | None = None,
+                names: Iterable[str] | None = None) -> list[Path]:
+    """Build those of ``names`` (default all) whose FMU in ``out_dir`` is missing or stale;
+    returns the FMUs built."""
+    out = Path(out_dir if out_dir is not None else default_fmu_dir())
+    stale = stale_fmus(out, names)
+    return build_fmus(out, stale) if stale else []
 
 
 # --- validation -----------------------------------------------------------------------------
@@ -234,7 +304,7 @@ def _package_problems(path: Path) -> list[str]:
             return problems
         module = zf.read("resources/slavemodule.txt").decode().strip()
         names = json.loads(zf.read(f"resources/{_NAMES_FILE}"))
-        for must in (f"resources/{module}.py", f"resources/{names['support']}.py",
+        for must in (f"resources/{module}.py", f"resources/{names['fmu_package']}/adapter.py",
                      f"resources/{names['components']}/__init__.py"):
             if must not in files:
                 problems.append(f"{must} is missing")
@@ -264,35 +334,57 @@ def validate_fmus(paths: Iterable[str | os.PathLike]) -> dict[Path, list[str]]:
     return out
 
 
-# --- command line ---------------------------------------------------------------------------
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m quadfdi.fmus.build``: 0 built (and valid), 1 a build failed or is invalid."""
-    parser = argparse.ArgumentParser(prog="python -m quadfdi.fmus.build",
-                                     description="Build the components' FMUs and validate them.")
+# --- command line -----------------------------------------------------------------------------
+def create_command_parser(parser) -> None:
+    """``quadfdi build [NAME ...] [--out DIR] [--force]``: the options map onto
+    :func:`ensure_fmus` / :func:`build_fmus`."""
     parser.add_argument("names", nargs="*", metavar="NAME",
                         help=f"FMUs to build (default: all of {', '.join(FMU_NAMES)})")
-    parser.add_argument("--out", default="build/fmus", help="output folder (default: %(default)s)")
-    parser.add_argument("--no-validate", action="store_true", help="skip the validation")
-    parser.add_argument("--staged", nargs=2, metavar=("STAGE", "FMU"), help=argparse.SUPPRESS)
-    args = parser.parse_args(argv)
-    if args.staged:
-        _build_staged(Path(args.staged[0]), Path(args.staged[1]))
-        return 0
-    try:
-        paths = build_fmus(args.out, args.names or None)
-    except BuildError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 1
-    results = {p: [] for p in paths} if args.no_validate else validate_fmus(paths)
-    status = 0
-    for p, problems in results.items():
-        print(f"{p}  {p.stat().st_size / 1024:.0f} KiB  "
-              f"{'built' if args.no_validate else ('valid' if not problems else 'INVALID')}")
-        for m in problems:
-            print(f"  {m}", file=sys.stderr)
-            status = 1
-    return status
+    parser.add_argument("--out", type=Path, default=None,
+                        help="folder (default: build/fmus of the checkout, or $QUADFDI_FMU_DIR)")
+    parser.add_argument("--force", action="store_true",
+                        help="build even those that are up to date")
+    parser.set_defaults(command=command)
+
+
+def command(args) -> int:
+    """0 built or up to date (a failed build raises BuildError: exit 1)."""
+    out = args.out if args.out is not None else default_fmu_dir()
+    names = args.names or None
+    built = build_fmus(out, names) if args.force else ensure_fmus(out, names)
+    for path in built:
+        print(f"{path}  {path.stat().st_size // 1024} KiB")
+    if not built:
+        print(f"{out}: up to date")
+    return 0
+
+
+def create_validate_parser(parser) -> None:
+    """``quadfdi validate FMU ...``."""
+    parser.add_argument("fmus", nargs="+", metavar="FMU", type=Path)
+    parser.set_defaults(command=validate_command)
+
+
+def validate_command(args) -> int:
+    """0 every FMU is valid, 2 one is not."""
+    bad = 0
+    for path, problems in validate_fmus(args.fmus).items():
+        print(f"{path}: {'valid' if not problems else f'{len(problems)} problem(s)'}")
+        for p in problems:
+            print(f"  - {p}")
+        bad += bool(problems)
+    return 0 if bad == 0 else 2
+
+
+def _child(argv: Sequence[str]) -> int:
+    """``python -m quadfdi.fmus.build --staged STAGE FMU``: the build's own child process."""
+    if len(argv) != 3 or argv[0] != "--staged":
+        print("usage: quadfdi build (this module is the FMU build's child process)",
+              file=sys.stderr)
+        return 2
+    _build_staged(Path(argv[1]), Path(argv[2]))
+    return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(_child(sys.argv[1:]))

@@ -8,7 +8,6 @@ the default experiment and the model structure.
 """
 from __future__ import annotations
 
-import re
 import shutil
 import tempfile
 import zipfile
@@ -16,97 +15,12 @@ from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree as ET
 
-__all__ = ["base_units", "finish_fmu", "UnitError", "DEFAULT_EXPERIMENT"]
+from ..components.units import BASE_UNITS, base_units
+
+__all__ = ["finish_fmu", "DEFAULT_EXPERIMENT"]
 
 #: startTime, stopTime, stepSize written into every FMU, s
 DEFAULT_EXPERIMENT = (0.0, 20.0, 0.001)
-
-_BASE_ATTRS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
-# unit symbol -> SI base-unit exponents (FMI 2.0 BaseUnit attributes)
-_SYMBOLS: dict[str, dict[str, int]] = {
-    "kg": {"kg": 1}, "m": {"m": 1}, "s": {"s": 1}, "A": {"A": 1}, "K": {"K": 1},
-    "mol": {"mol": 1}, "cd": {"cd": 1}, "rad": {"rad": 1},
-    "N": {"kg": 1, "m": 1, "s": -2}, "J": {"kg": 1, "m": 2, "s": -2},
-    "W": {"kg": 1, "m": 2, "s": -3}, "Pa": {"kg": 1, "m": -1, "s": -2}, "Hz": {"s": -1},
-    "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
-}
-_TOKEN = re.compile(r"\s*([A-Za-z]+|\d+|[().\/])")
-
-
-class UnitError(ValueError):
-    """A unit string this module cannot read; the message names it and what is allowed."""
-
-
-def base_units(unit: str) -> dict[str, int]:
-    """SI base-unit exponents of ``unit``, e.g. ``"N/(rad/s)2"`` -> ``{kg: 1, m: 1, rad: -2}``.
-
-    Grammar (Modelica's, with exponents also after parentheses): factors joined by ``.``, at most
-    one ``/`` followed by a single factor; a factor is a symbol, ``1`` or a parenthesized unit,
-    optionally followed by an integer exponent.
-    """
-    tokens = _tokens(unit)
-    pos, dims = _expression(unit, tokens, 0)
-    if pos != len(tokens):
-        raise UnitError(f"unit {unit!r}: unexpected {tokens[pos]!r}")
-    return {k: v for k, v in dims.items() if v}
-
-
-def _tokens(unit: str) -> list[str]:
-    out, pos = [], 0
-    text = unit.rstrip()
-    while pos < len(text):
-        m = _TOKEN.match(text, pos)
-        if not m:
-            raise UnitError(f"unit {unit!r}: cannot read {text[pos:]!r}")
-        out.append(m.group(1))
-        pos = m.end()
-    return out
-
-
-def _expression(unit, tokens, pos):
-    pos, dims = _product(unit, tokens, pos)
-    if pos < len(tokens) and tokens[pos] == "/":
-        pos, den = _factor(unit, tokens, pos + 1)
-        dims = _add(dims, den, -1)
-    return pos, dims
-
-
-def _product(unit, tokens, pos):
-    pos, dims = _factor(unit, tokens, pos)
-    while pos < len(tokens) and tokens[pos] == ".":
-        pos, more = _factor(unit, tokens, pos + 1)
-        dims = _add(dims, more, 1)
-    return pos, dims
-
-
-def _factor(unit, tokens, pos):
-    if pos >= len(tokens):
-        raise UnitError(f"unit {unit!r}: ends where a factor is expected")
-    tok = tokens[pos]
-    if tok == "(":
-        pos, dims = _expression(unit, tokens, pos + 1)
-        if pos >= len(tokens) or tokens[pos] != ")":
-            raise UnitError(f"unit {unit!r}: unbalanced parenthesis")
-        pos += 1
-    elif tok == "1":
-        return pos + 1, {}
-    elif tok in _SYMBOLS:
-        dims = dict(_SYMBOLS[tok])
-        pos += 1
-    else:
-        raise UnitError(f"unit {unit!r}: unknown symbol {tok!r}; known: "
-                        f"{', '.join(sorted(_SYMBOLS))} and 1")
-    if pos < len(tokens) and tokens[pos].isdigit():
-        dims = _add({}, dims, int(tokens[pos]))
-        pos += 1
-    return pos, dims
-
-
-def _add(a: dict, b: dict, k: int) -> dict:
-    out = dict(a)
-    for key, v in b.items():
-        out[key] = out.get(key, 0) + k * v
-    return out
 
 
 def _number(value: Any, kind: str) -> str:
@@ -154,7 +68,7 @@ def _rewrite(root: ET.Element, variables: dict[str, dict], description: str, gui
         for u in sorted(units):
             unit_el = ET.SubElement(ud, "Unit", name=u)
             ET.SubElement(unit_el, "BaseUnit", {k: str(v) for k, v in sorted(
-                base_units(u).items(), key=lambda kv: _BASE_ATTRS.index(kv[0]))})
+                base_units(u).items(), key=lambda kv: BASE_UNITS.index(kv[0]))})
         root.insert(after, ud)
     start, stop, step = DEFAULT_EXPERIMENT
     de = ET.Element("DefaultExperiment", startTime=repr(start), stopTime=repr(stop),

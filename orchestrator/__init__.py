@@ -1,15 +1,17 @@
-"""The co-simulation side: system structure (SSD), scenarios, slaves, the master, observers.
+"""The co-simulation side: the system (SSP), scenarios, slaves, the master, its manipulator and
+observers, runs, campaigns and the command line.
 
-Modules: :mod:`.ssd` (read an SSP 1.0 system), :mod:`.scenario` (scenario files),
-:mod:`.slaves` (slave interface, in-process slave), :mod:`.master` (the fixed-step master),
-:mod:`.observers` and :mod:`.plots` (results), :mod:`.engine` (run a scenario), :mod:`.cli`.
+Dependencies run one way: :mod:`.system` (SSP readers) -> :mod:`.scenario` -> :mod:`.slaves`,
+:mod:`.manipulator` -> :mod:`.master` -> :mod:`.observers` -> :mod:`.run` -> :mod:`.campaign`,
+:mod:`.paper_cases` -> :mod:`.cli`; everything here may use ``components`` and ``fmus``, never
+the other way round.
 """
-from .engine import run_scenario
 from .errors import InputFileError, NotAvailableError, QuadfdiError, SlaveError
 from .master import Master, Observer, RunInfo, RunResult
+from .run import run_scenario
 from .scenario import Scenario, load_scenario
 from .slaves import InProcessSlave, Slave
-from .ssd import SystemStructure, load_ssd
+from .system import SystemStructure, load_ssd
 
 __all__ = [
     "run_scenario",

@@ -1,17 +1,21 @@
-"""The orchestrator's exceptions: one root, each saying what, where and what is allowed."""
+"""The orchestrator's exceptions: the project's root (:mod:`..components.errors`), extended.
+
+Each says what, where and what is allowed, in one line; the command line prints it and exits with
+code 2 (bad input) unless the command documents another code.
+"""
 from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["QuadfdiError", "InputFileError", "SlaveError", "NotAvailableError"]
+from ..components.errors import (InputError, LifecycleError, ParameterError, QuadfdiError,
+                                 StateError, StepError, one_line)
 
-
-class QuadfdiError(Exception):
-    """Root of every error the orchestrator raises on purpose."""
+__all__ = ["QuadfdiError", "ParameterError", "InputError", "StepError", "StateError",
+           "LifecycleError", "InputFileError", "SlaveError", "NotAvailableError"]
 
 
 class InputFileError(QuadfdiError, ValueError):
-    """A scenario or system-structure file that cannot be used.
+    """A scenario, sweep spec or system-structure file that cannot be used.
 
     ``file`` is the path, ``field`` the place inside it (``events[2].variable``), ``value`` what
     was found and ``allowed`` what would have been accepted. The message is one line.
@@ -22,22 +26,27 @@ class InputFileError(QuadfdiError, ValueError):
         self.field = field
         self.value = value
         self.allowed = allowed
-        super().__init__(_one_line(f"{self.file}: {field} = {value!r} is not allowed: {allowed}"))
+        super().__init__(one_line(f"{self.file}: {field} = {_short(value)} is not allowed: "
+                                  f"{allowed}"))
+
+
+def _short(value: Any, limit: int = 200) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit] + "..."
 
 
 class SlaveError(QuadfdiError, RuntimeError):
-    """A slave (component) that failed at run time: which one, when (s) and why."""
+    """A slave (component or FMU) that failed: which one, when (s, or None before the first
+    step) and why."""
 
-    def __init__(self, slave: str, time: float, message: str):
+    def __init__(self, slave: str, time: float | None, message: str):
         self.slave = slave
         self.time = time
         self.message = message
-        super().__init__(_one_line(f"slave {slave!r} failed at t = {time:.6g} s: {message}"))
+        when = "before the first step" if time is None else f"at t = {time:.6g} s"
+        super().__init__(one_line(f"slave {slave!r} failed {when}: {message}"))
 
 
 class NotAvailableError(QuadfdiError, NotImplementedError):
-    """A feature that exists in the interface but not yet in this version (e.g. an engine)."""
-
-
-def _one_line(text: str) -> str:
-    return " ".join(text.split())
+    """A feature that exists in the interface but is not available here (e.g. an engine, or an
+    optional package that is not installed)."""

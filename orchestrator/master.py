@@ -1,15 +1,16 @@
 """The fixed-step co-simulation master (libcosim's ``fixed_step_algorithm``, in Python).
 
-Time is the integer step count k times the step size: t_k = start + k dt, never a running sum.
+Time is libcosim's clock: an integer count of nanoseconds, t_k = (start + k dt) ns / 1e9, never a
+running sum.
 
 Algorithm of :meth:`Master.run`::
 
-    setup(start, stop) and set_parameters on every slave
+    setup(start, stop) on every slave
     enter initialization; repeat (at most max_init_passes):
         copy every connected output to its input; stop when no output changed
     exit initialization; observers see t_0
     for k = 0 .. N-1:
-        apply the scenario events of step k, in file order (override / bias / reset)
+        the manipulator applies the scenario events of step k (:mod:`.manipulator`)
         Jacobi:       every slave does do_step(t_k, dt) from its inputs at t_k,
                       then every output is copied to its connected inputs
         Gauss-Seidel: in the given order each slave steps and its outputs are copied
@@ -18,9 +19,7 @@ Algorithm of :meth:`Master.run`::
         observers see t_{k+1}; one may stop the run (status 'crashed', e.g. the vehicle is lost)
 
 A slave raising an exception ends the run with status 'failed' and a :class:`SlaveError`
-(slave, time, message); observers still get ``finish``. Modifier meanings follow libcosim: an
-input has at most one modifier; ``override`` replaces the value, ``bias`` adds to the connected (or
-own, if unconnected) value, ``reset`` removes the modifier; a new event replaces the old one.
+(slave, time, message); observers still get ``finish``.
 
 Per step the master only indexes precomputed lists: one ``get_all_outputs`` per slave, one
 ``set_inputs`` per (source, destination) pair of slaves, no name lookups. The master never
@@ -33,7 +32,8 @@ from dataclasses import dataclass
 from typing import Any, Iterable, Sequence
 
 from .errors import QuadfdiError, SlaveError
-from .slaves import Slave
+from .manipulator import ScenarioManipulator
+from .slaves.base import Slave
 
 __all__ = ["JACOBI", "GAUSS_SEIDEL", "Observer", "RunInfo", "RunResult", "Master"]
 
@@ -104,29 +104,22 @@ class Master:
     ``connections`` are (start_element, start_connector, end_element, end_connector) tuples from
     an output to an input (:class:`.ssd.Connection`). ``method`` is ``"jacobi"`` (default) or
     ``"gauss-seidel"`` with ``order`` (slave names, each once; default the slaves' order).
-    ``parameters`` maps slave names to ``{fmi_name: value}`` given to ``set_parameters``.
     """
 
     def __init__(self, slaves: Sequence[Slave], connections: Iterable[Sequence[str]],
                  step_size: float, *, start_time: float = 0.0, method: str = JACOBI,
-                 order: Sequence[str] | None = None, parameters: dict | None = None,
-                 max_init_passes: int = 10):
+                 order: Sequence[str] | None = None, max_init_passes: int = 10):
         if not step_size > 0.0:
             raise ValueError(f"step_size = {step_size!r} is not allowed: a number > 0, s")
         self.slaves = list(slaves)
         self.step_size = float(step_size)
         self.start_time = float(start_time)
-        self.parameters = dict(parameters or {})
         self.max_init_passes = max_init_passes
         self._failing = ""  # the slave being called during initialization, for errors
         names = [s.name for s in self.slaves]
         if len(set(names)) != len(names):
             raise ValueError(f"slave names {names} are not allowed: each name once")
         self._index = {n: i for i, n in enumerate(names)}
-        unknown = set(self.parameters) - set(names)
-        if unknown:
-            raise ValueError(f"parameters for {sorted(unknown)} are not allowed: slaves are "
-                             f"{names}")
         if method not in (JACOBI, GAUSS_SEIDEL):
             raise ValueError(f"method = {method!r} is not allowed: {JACOBI!r} | {GAUSS_SEIDEL!r}")
         self.method = method
@@ -168,52 +161,19 @@ class Master:
         # (source slave, destination slave, output positions, input indices)
         self._groups = [(s, d, tuple(p), list(i)) for (s, d), (p, i) in groups.items()]
 
-    # -- events ------------------------------------------------------------------------------
-    def _resolve_events(self, events: Iterable[Any]) -> list[tuple]:
-        out = []
-        for n, ev in enumerate(events):
-            d = self._slave(ev.model)
-            try:
-                i = self.slaves[d].input_names.index(ev.variable)
-            except ValueError:
-                raise QuadfdiError(f"event {n}: {ev.model} has no input {ev.variable!r}") from None
-            if ev.action not in ("override", "bias", "reset"):
-                raise QuadfdiError(f"event {n}: action {ev.action!r} is not allowed: "
-                                   "override | bias | reset")
-            value = ev.value
-            if ev.action != "reset" and self.slaves[d].input_types[i] == "Integer":
-                value = int(value)
-            out.append((ev.step, n, d, i, ev.action, value))
-        out.sort(key=lambda e: (e[0], e[1]))
-        return out
-
-    def _apply_event(self, ev: tuple, outs: list, mods: list, own: list) -> None:
-        _, _, d, i, action, value = ev
-        m = mods[d]
-        src = self._source.get((d, i))
-        base = outs[src[0]][src[1]] if src is not None else own[d][i]
-        if action == "reset":
-            m.pop(i, None)
-            eff = base
-        elif action == "override":
-            m[i] = (True, value)
-            eff = value
-        else:
-            m[i] = (False, value)
-            eff = base + value
-        self.slaves[d].set_inputs([i], [eff])
-
     # -- run ---------------------------------------------------------------------------------
     def run(self, n_steps: int, events: Iterable[Any] = (),
             observers: Sequence[Observer] = ()) -> RunResult:
         """Run ``n_steps`` steps from ``start_time``; ``events`` have ``step``, ``model``,
-        ``variable``, ``action``, ``value`` (:class:`.scenario.Event`)."""
+        ``variable``, ``action``, ``value`` (:class:`.scenario.Event`) and are applied by a
+        :class:`.manipulator.ScenarioManipulator`."""
         if n_steps < 0:
             raise ValueError(f"n_steps = {n_steps!r} is not allowed: an integer >= 0")
         wall0 = _time.perf_counter()
         slaves = self.slaves
         dt, t0 = self.step_size, self.start_time
-        evs = self._resolve_events(events)
+        manipulator = ScenarioManipulator(events)
+        manipulator.attach(slaves, self._index, self._source)
         info = RunInfo(tuple(s.name for s in slaves), tuple(s.output_names for s in slaves),
                        tuple(s.output_types for s in slaves), dt, t0, n_steps)
         for ob in observers:
@@ -225,7 +185,7 @@ class Master:
             err = e if isinstance(e, SlaveError) else SlaveError(self._failing, t0, _text(e))
             result = RunResult("failed", 0, t0, error=err)
         if result is None:
-            result = self._loop(n_steps, evs, outs, observers)
+            result = self._loop(n_steps, manipulator, outs, observers)
         self._terminate()
         result.wall_time = _time.perf_counter() - wall0
         for ob in observers:
@@ -237,9 +197,6 @@ class Master:
         for s in slaves:
             self._failing = s.name
             s.setup(start, stop)
-            values = self.parameters.get(s.name)
-            if values:
-                s.set_parameters(values)
         for s in slaves:
             self._failing = s.name
             s.enter_initialization()
@@ -268,7 +225,7 @@ class Master:
             except Exception:  # noqa: BLE001 - terminate must not hide the run's own result
                 pass
 
-    def _loop(self, n_steps: int, evs: list, outs: list,
+    def _loop(self, n_steps: int, manipulator: ScenarioManipulator, outs: list,
               observers: Sequence[Observer]) -> RunResult:
         slaves = self.slaves
         n = len(slaves)
@@ -276,8 +233,8 @@ class Master:
         steppers = [s.do_step for s in slaves]
         getters = [s.get_all_outputs for s in slaves]
         setters = [s.set_inputs for s in slaves]
-        mods: list[dict] = [{} for _ in slaves]  # per slave: input index -> (is_override, value)
-        own = [list(s.input_starts) for s in slaves]
+        mods = manipulator.mods  # per slave: input index -> (is_override, value)
+        modified = manipulator.modified
         groups = [(s, d, pos, dst, setters[d]) for s, d, pos, dst in self._groups]
         by_dest: dict[int, tuple[list, list]] = {}
         for s, d, pos, dst in self._groups:
@@ -296,8 +253,7 @@ class Master:
             reason = f(0, t0, outs)
             if reason:
                 return RunResult("crashed", 0, t0, reason=reason)
-        ev_at = 0
-        next_ev = evs[0][0] if evs else -1
+        next_ev = manipulator.next_step
         slave_range = range(n)
         who = 0
         # libcosim's clock: an integer count of nanoseconds, t_k = (t0 + k step) ns / 1e9 and each
@@ -310,11 +266,11 @@ class Master:
             h = t_next - t
             try:
                 if k == next_ev:
-                    while ev_at < len(evs) and evs[ev_at][0] == k:
-                        who = evs[ev_at][2]
-                        self._apply_event(evs[ev_at], outs, mods, own)
-                        ev_at += 1
-                    next_ev = evs[ev_at][0] if ev_at < len(evs) else -1
+                    try:
+                        manipulator.step_commencing(k, outs)
+                    finally:
+                        who = manipulator.last
+                    next_ev = manipulator.next_step
                 if seidel:
                     for who, step, get, out_groups in sequence:
                         step(t, h)
@@ -324,7 +280,7 @@ class Master:
                             vals = [o[p] for p in pos]
                             m = mods[who]
                             if m:
-                                vals = _modified(m, dst, vals)
+                                vals = modified(m, dst, vals)
                             setter(dst, vals)
                 else:
                     for who in slave_range:
@@ -336,7 +292,7 @@ class Master:
                         vals = [outs[src][p] for src, p in pairs]
                         m = mods[who]
                         if m:
-                            vals = _modified(m, dst, vals)
+                            vals = modified(m, dst, vals)
                         setter(dst, vals)
             except Exception as e:  # noqa: BLE001 - any slave failure ends the run as 'failed'
                 err = e if isinstance(e, SlaveError) else SlaveError(slaves[who].name, t, _text(e))
@@ -348,16 +304,6 @@ class Master:
                 if reason:
                     return RunResult("crashed", k1, t1, reason=reason)
         return RunResult("completed", n_steps, (t0_ns + n_steps * ns) / 1e9)
-
-
-def _modified(m: dict, dst: list, vals: list) -> list:
-    """``vals`` for inputs ``dst`` with the standing modifiers ``m`` applied."""
-    out = list(vals)
-    for n, i in enumerate(dst):
-        mod = m.get(i)
-        if mod is not None:
-            out[n] = mod[1] if mod[0] else out[n] + mod[1]
-    return out
 
 
 def _text(e: BaseException) -> str:

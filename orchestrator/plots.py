@@ -16,7 +16,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Sequence
 
-from .observers import Recorder
+from .observers.recorder import Recorder
 
 __all__ = ["write_plots", "RESIDUAL_INDEX"]
 

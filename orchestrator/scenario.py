@@ -33,12 +33,11 @@ Keys (all optional except as noted):
                  ``parameters`` sets it.
 ``system``       path of the system (a folder holding SystemStructure.ssd, an .ssd or an .ssp),
                  relative to the scenario file. Without it the project's own ``ssp/`` folder is
-                 used: :data:`DEFAULT_SYSTEM`, found from this source tree
-                 (``Path(__file__).resolve().parents[1] / "ssp"``), so it exists in a checkout or an
-                 editable install, not in a wheel.
+                 used (:data:`DEFAULT_SYSTEM`, shipped with the package).
 
 Every problem is an :class:`InputFileError` naming the file, the field (``events[2].variable``),
-the value and what is allowed.
+the value and what is allowed; that holds for any content (:func:`read_mapping` refuses a file
+over :data:`MAX_FILE_BYTES`, one that is not UTF-8, and nesting deeper than :data:`MAX_DEPTH`).
 """
 from __future__ import annotations
 
@@ -48,14 +47,22 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-from ..components.base import ParameterError, param_names, param_values, with_values
+from ..components.params import (ParameterError, is_number, names_text, param_names,
+                                 param_values, with_values)
 from .errors import InputFileError
-from .ssd import SystemStructure, load_ssd
+from .paths import SYSTEM_DIR
+from .system.ssd import SystemStructure, load_ssd
+from .system.ssv import apply_parameter_sets
 
-__all__ = ["DEFAULT_SYSTEM", "ACTIONS", "Event", "Scenario", "load_scenario", "read_mapping"]
+__all__ = ["DEFAULT_SYSTEM", "ACTIONS", "MAX_FILE_BYTES", "MAX_DEPTH", "Event", "Scenario",
+           "load_scenario", "read_mapping"]
 
-#: the project's own system: ``ssp/`` at the top of the source tree
-DEFAULT_SYSTEM = Path(__file__).resolve().parents[1] / "ssp"
+#: the project's own system (``ssp/``)
+DEFAULT_SYSTEM = SYSTEM_DIR
+#: largest scenario or sweep-spec file read, bytes
+MAX_FILE_BYTES = 16 * 2**20
+#: deepest nesting of lists and mappings in a scenario or sweep spec
+MAX_DEPTH = 64
 #: the modifier actions of libcosim's scenario format
 ACTIONS = ("override", "bias", "reset")
 
@@ -105,10 +112,6 @@ class Scenario:
     bound: dict = field(default_factory=dict)
 
 
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
 def _no_duplicates(file: Path):
     def hook(pairs):
         out = {}
@@ -120,38 +123,68 @@ def _no_duplicates(file: Path):
     return hook
 
 
-def read_mapping(path: str | Path) -> dict:
+def read_mapping(path: str | Path, kind: str = "scenario file") -> dict:
     """The top-level mapping of a JSON (.json) or YAML (.yaml/.yml) file; InputFileError if the
-    file is missing, unreadable, malformed or not a mapping."""
+    file is missing, unreadable, too large, not UTF-8, malformed, nested too deep or not a
+    mapping. ``kind`` names the file in messages."""
     file = Path(path)
     suffix = file.suffix.lower()
     if suffix not in (".json", ".yaml", ".yml"):
-        raise InputFileError(file, "(file)", file.name, "a .json, .yaml or .yml scenario file")
+        raise InputFileError(file, "(file)", file.name, f"a .json, .yaml or .yml {kind}")
     try:
-        text = file.read_text(encoding="utf-8")
+        size = file.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise InputFileError(file, "(file)", f"{size} bytes",
+                                 f"a {kind} of at most {MAX_FILE_BYTES} bytes")
+        text = file.read_bytes().decode("utf-8")
     except FileNotFoundError:
-        raise InputFileError(file, "(file)", str(file), "an existing scenario file") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputFileError(file, "(file)", str(file), f"a readable UTF-8 file ({e})") from None
-    if suffix == ".json":
-        try:
-            data = json.loads(text, object_pairs_hook=_no_duplicates(file))
-        except json.JSONDecodeError as e:
-            raise InputFileError(file, "(syntax)", f"line {e.lineno}, column {e.colno}",
-                                 f"valid JSON ({e.msg})") from None
-    else:
-        import yaml
+        raise InputFileError(file, "(file)", str(file), f"an existing {kind}") from None
+    except IsADirectoryError:
+        raise InputFileError(file, "(file)", str(file), f"a {kind}, not a folder") from None
+    except UnicodeDecodeError as e:
+        raise InputFileError(file, "(encoding)", f"byte {e.start}",
+                             f"a UTF-8 text file ({e.reason})") from None
+    except OSError as e:
+        raise InputFileError(file, "(file)", str(file), f"a readable {kind} ({e})") from None
+    try:
+        if suffix == ".json":
+            try:
+                data = json.loads(text, object_pairs_hook=_no_duplicates(file))
+            except json.JSONDecodeError as e:
+                raise InputFileError(file, "(syntax)", f"line {e.lineno}, column {e.colno}",
+                                     f"valid JSON ({e.msg})") from None
+        else:
+            import yaml
 
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as e:
-            mark = getattr(e, "problem_mark", None)
-            where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "?"
-            raise InputFileError(file, "(syntax)", where,
-                                 f"valid YAML ({getattr(e, 'problem', None) or e})") from None
+            try:
+                data = yaml.safe_load(text)
+            except yaml.YAMLError as e:
+                mark = getattr(e, "problem_mark", None)
+                where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "?"
+                raise InputFileError(file, "(syntax)", where,
+                                     f"valid YAML ({getattr(e, 'problem', None) or e})") from None
+    except RecursionError:
+        raise InputFileError(file, "(structure)", "nested too deep to read",
+                             f"lists and mappings nested at most {MAX_DEPTH} levels") from None
+    if _depth(data) > MAX_DEPTH:
+        raise InputFileError(file, "(structure)", f"nested more than {MAX_DEPTH} levels",
+                             f"lists and mappings nested at most {MAX_DEPTH} levels")
     if not isinstance(data, dict):
         raise InputFileError(file, "(top level)", type(data).__name__, "a mapping of keys")
     return data
+
+
+def _depth(value, limit: int = MAX_DEPTH + 1) -> int:
+    """How deep lists and mappings nest in ``value`` (a scalar 0, ``{}`` 1; counting stops past
+    ``limit``)."""
+    depth, level = 0, [value]
+    while depth <= limit:
+        containers = [v for v in level if isinstance(v, (dict, list))]
+        if not containers:
+            break
+        depth += 1
+        level = [x for c in containers for x in (c.values() if isinstance(c, dict) else c)]
+    return depth
 
 
 def load_scenario(path: str | Path,
@@ -239,7 +272,7 @@ def _positive(file: Path, data: dict, key: str, default: float | None, ssd_name:
     value = data.get(key, default)
     if value is None:
         raise InputFileError(file, key, None, f"a number > 0, s (the system gives no {ssd_name})")
-    if not _is_number(value) or not math.isfinite(value) or value <= 0:
+    if not is_number(value) or not math.isfinite(value) or value <= 0:
         raise InputFileError(file, key, value, "a finite number > 0, s")
     return float(value)
 
@@ -267,7 +300,7 @@ def _events(file: Path, data: dict, classes: dict[str, type], end: float,
                 raise InputFileError(file, f"{where}.{key}", value,
                                      "one of the keys " + ", ".join(_EVENT_KEYS))
         t = ev.get("time")
-        if not _is_number(t) or not math.isfinite(t) or not 0.0 <= t <= end:
+        if not is_number(t) or not math.isfinite(t) or not 0.0 <= t <= end:
             raise InputFileError(file, f"{where}.time", t, f"a time within [0, end = {end:g}] s")
         k = round(t / step)
         if abs(k * step - t) > _GRID_TOL * max(abs(t), step):
@@ -281,17 +314,17 @@ def _events(file: Path, data: dict, classes: dict[str, type], end: float,
         inputs = {v.name: v for v in classes[model].INPUTS}
         if variable not in inputs:
             raise InputFileError(file, f"{where}.variable", variable,
-                                 f"an input of {model}: " + (_names(inputs) or "it has none"))
+                                 f"an input of {model}: " + (names_text(inputs) or "it has none"))
         action = _given(file, ev, defaults, "action", where)
         if action not in ACTIONS:
             raise InputFileError(file, f"{where}.action", action, " | ".join(ACTIONS))
         value = ev.get("value")
         if action == "reset":
-            if value is not None and not _is_number(value):
+            if value is not None and not is_number(value):
                 raise InputFileError(file, f"{where}.value", value, "a number or nothing (reset)")
             value = None
         else:
-            if not _is_number(value) or not math.isfinite(value):
+            if not is_number(value) or not math.isfinite(value):
                 raise InputFileError(file, f"{where}.value", value,
                                      f"a finite number (the {action} of {model}.{variable})")
             if inputs[variable].type == "Integer":
@@ -307,15 +340,6 @@ def _events(file: Path, data: dict, classes: dict[str, type], end: float,
                                      f"within [{var.lo:g}, {var.hi:g}] ({model}.{variable})")
         out.append(Event(n, float(t), k, model, variable, action, value))
     return out
-
-
-def _names(names) -> str:
-    """A short list of names for a message: vectors collapse to ``base[1..n]``."""
-    bases: dict[str, int] = {}
-    for name in names:
-        base = name.split("[", 1)[0]
-        bases[base] = bases.get(base, 0) + 1
-    return ", ".join(f"{b}[1..{n}]" if n > 1 or b not in names else b for b, n in bases.items())
 
 
 def _given(file: Path, ev: dict, defaults: dict, key: str, where: str) -> str:
@@ -348,10 +372,6 @@ def _parameters(file: Path, data: dict, system: SystemStructure, classes: dict[s
         for fmi_name, v in items:
             values[model][fmi_name] = v
             keys[(model, fmi_name)] = key
-    # imported here, not at the top: ``python -m quadfdi.orchestrator.ssv`` warns when the
-    # package's own imports have loaded the module already
-    from .ssv import apply_parameter_sets
-
     params: dict[str, Any] = {}
     bound: dict[str, dict[str, Any]] = {}
     for model, cls in classes.items():
@@ -369,7 +389,7 @@ def _parameters(file: Path, data: dict, system: SystemStructure, classes: dict[s
             bad = e.args[0]
             raise InputFileError(file, f"parameters[{keys.get((model, bad), model + '.' + bad)!r}]",
                                  f"{model}.{bad}", f"a parameter of {model}: "
-                                 + _names(param_names(defaults))) from None
+                                 + names_text(param_names(defaults))) from None
         except ParameterError as e:
             key = keys.get((model, e.name), f"{model}.{e.name}")
             raise InputFileError(file, f"parameters[{key!r}]", e.value, e.allowed) from None

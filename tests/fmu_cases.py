@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 from quadfdi.components import component_class
-from quadfdi.components.base import with_values
+from quadfdi.components.params import with_values
 
 __all__ = ["N_STEPS", "DT", "CASES", "case", "reference"]
 

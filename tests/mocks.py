@@ -1,14 +1,18 @@
-"""Mock components for the master tests: a counter, a one-step relay, a logger, a failing counter.
+"""Mock components: a factory (:func:`make_component`) and the mocks of the master tests, a
+counter, a one-step relay and a logger.
 
-They follow ``components/base.py`` exactly, so the same master code paths run as for the real
-models. The system ``tests/data/mock_system`` wires counter.c -> relay.x, relay.y -> log.x.
+They follow the component interface (``components/interface.py``) exactly, so the same master
+code paths run as for the real models. The system ``tests/data/mock_system`` wires
+counter.c -> relay.x, relay.y -> log.x.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+import json
+from dataclasses import dataclass, make_dataclass
 from pathlib import Path
 
-from quadfdi.components.base import Component, Var, param
+from quadfdi.components.interface import Component, Var
+from quadfdi.components.params import param
 
 DATA = Path(__file__).parent / "data"
 MOCK_SYSTEM = DATA / "mock_system"
@@ -16,173 +20,111 @@ OPEN_LOOP = DATA / "open_loop"
 
 
 @dataclass(frozen=True)
-class CounterParams:
-    start: float = param(0.0, "1", "count before the first step", -1e6, 1e6)
-    fail_at: float = param(1e9, "s", "a step starting at or after this time raises", 0.0)
-
-
-class Counter(Component):
-    """Output ``c``: start + number of steps taken; ``time``: the time the outputs belong to."""
-
-    NAME = "counter"
-    OUTPUTS = (Var("c", "1", "count"), Var("time", "s", "time of the outputs"))
-
-    @classmethod
-    def default_params(cls):
-        return CounterParams()
-
-    def __init__(self, params=None):
-        super().__init__(params)
-        self.reset()
-
-    def reset(self):
-        self.n = self.params.start
-        self.time = 0.0
-        self.times = []
-        self.update_outputs()
-
-    def step(self, t, dt):
-        if t >= self.params.fail_at:
-            raise RuntimeError("boom")
-        self.times.append(t)
-        self.n += 1
-        self.time = t + dt
-        self.update_outputs()
-
-    def update_outputs(self):
-        self.y = [self.n, self.time]
-
-    def get_state(self):
-        return {"n": self.n, "time": self.time}
-
-    def set_state(self, s):
-        self.n, self.time = s["n"], s["time"]
-        self.update_outputs()
-
-
-@dataclass(frozen=True)
 class NoParams:
-    pass
+    """A component without parameters."""
 
 
-class Relay(Component):
-    """A unit delay: after step(t, dt), ``y`` is the input ``x`` held over the step; during
-    initialization ``y`` follows ``x`` directly."""
+def make_component(name: str, inputs=(), outputs=(), params=None, *, step=None, reset=None,
+                   update=None, state=None) -> type:
+    """A small :class:`Component` class for tests.
 
-    NAME = "relay"
-    INPUTS = (Var("x", "1", "input"),)
-    OUTPUTS = (Var("y", "1", "the input of the last step"),)
+    ``inputs``/``outputs`` are :class:`Var` tuples; ``params`` a Params dataclass instance,
+    a dict ``{field: (default, unit, doc, lo, hi)}`` or None. ``step(c, t, dt)``, ``reset(c)``
+    and ``update(c)`` give its behaviour (defaults: outputs keep their start values, ``reset``
+    calls ``update``); ``state`` names the attributes ``get_state``/``set_state`` carry.
+    """
+    if isinstance(params, dict):
+        fields = [(k, type(v[0]), param(*v)) for k, v in params.items()]
+        params = make_dataclass(f"{name.capitalize()}Params", fields, frozen=True)()
+    defaults = params if params is not None else NoParams()
+    keep = tuple(state or ())
 
-    @classmethod
-    def default_params(cls):
-        return NoParams()
+    def _update(self):
+        if update is not None:
+            update(self)
 
-    def __init__(self, params=None):
-        super().__init__(params)
-        self.reset()
-
-    def reset(self):
+    def _reset(self):
+        if reset is not None:
+            reset(self)
         self.update_outputs()
 
-    def update_outputs(self):
-        self.y = [self.u[0]]
+    def _step(self, t, dt):
+        if step is not None:
+            step(self, t, dt)
+        self.update_outputs()
 
-    def step(self, t, dt):
-        self.y = [self.u[0]]
-
-    def get_state(self):
-        return {}
-
-    def set_state(self, s):
-        pass
-
-
-class Log(Component):
-    """Records ``(t, x, z, flag)`` at the start of every step; ``echo`` is the last x."""
-
-    NAME = "log"
-    INPUTS = (Var("x", "1", "logged input"), Var("z", "1", "unconnected input", start=1.0),
-              Var("flag", "", "unconnected integer input", "Integer", 0))
-    OUTPUTS = (Var("echo", "1", "x of the last step"),)
-
-    @classmethod
-    def default_params(cls):
-        return NoParams()
-
-    def __init__(self, params=None):
-        super().__init__(params)
+    def _init(self, p=None):
+        Component.__init__(self, p)
         self.reset()
 
-    def reset(self):
-        self.seen = []
-        self.y = [0.0]
-
-    def step(self, t, dt):
-        self.seen.append((t, *self.u))
-        self.y = [self.u[0]]
-
-    def get_state(self):
-        return {"seen": list(self.seen)}
-
-    def set_state(self, s):
-        self.seen = list(s["seen"])
+    body = {
+        "NAME": name, "INPUTS": tuple(inputs), "OUTPUTS": tuple(outputs),
+        "default_params": classmethod(lambda cls: defaults),
+        "__init__": _init, "reset": _reset, "step": _step, "update_outputs": _update,
+        "get_state": lambda self: {k: getattr(self, k) for k in keep},
+        "set_state": lambda self, s: ([setattr(self, k, s[k]) for k in keep],
+                                      self.update_outputs()) and None,
+    }
+    return type(name.capitalize(), (Component,), body)
 
 
+def _counter_reset(c):
+    c.n, c.time, c.times = c.params.start, 0.0, []
+
+
+def _counter_step(c, t, dt):
+    if t >= c.params.fail_at:
+        raise RuntimeError("boom")
+    c.times.append(t)
+    c.n += 1
+    c.time = t + dt
+
+
+#: output ``c``: start + number of steps taken; ``time``: the time the outputs belong to
+Counter = make_component(
+    "counter", (), (Var("c", "1", "count"), Var("time", "s", "time of the outputs")),
+    {"start": (0.0, "1", "count before the first step", -1e6, 1e6),
+     "fail_at": (1e9, "s", "a step starting at or after this time raises", 0.0)},
+    reset=_counter_reset, step=_counter_step,
+    update=lambda c: setattr(c, "y", [c.n, c.time]), state=("n", "time"))
+
+#: a unit delay: after step(t, dt), ``y`` is the input ``x`` held over the step; during
+#: initialization ``y`` follows ``x`` directly
+Relay = make_component(
+    "relay", (Var("x", "1", "input"),), (Var("y", "1", "the input of the last step"),),
+    update=lambda c: setattr(c, "y", [c.u[0]]))
+
+
+def _log_step(c, t, dt):
+    c.seen.append((t, *c.u))
+    c.echo = c.u[0]
+
+
+#: records ``(t, x, z, flag)`` at the start of every step; ``echo`` is the last x
+Log = make_component(
+    "log", (Var("x", "1", "logged input"), Var("z", "1", "unconnected input", start=1.0),
+            Var("flag", "", "unconnected integer input", "Integer", 0)),
+    (Var("echo", "1", "x of the last step"),),
+    reset=lambda c: (setattr(c, "seen", []), setattr(c, "echo", 0.0)) and None,
+    step=_log_step, update=lambda c: setattr(c, "y", [c.echo]), state=("seen", "echo"))
+
+CounterParams = type(Counter.default_params())
 REGISTRY = {"counter": Counter, "relay": Relay, "log": Log}
 
 
 def write_scenario(folder: Path, name: str = "scenario.json", **fields) -> Path:
     """A scenario JSON file in ``folder`` (``system`` defaults to the mock system)."""
-    import json
-
     fields.setdefault("system", str(MOCK_SYSTEM))
     path = Path(folder) / name
     path.write_text(json.dumps(fields), encoding="utf-8")
     return path
 
 
-def importable(name: str) -> bool:
-    """Whether ``quadfdi.components.<name>`` can be imported (controller, detector come later)."""
-    import importlib
-
-    try:
-        importlib.import_module(f"quadfdi.components.{name}")
-    except ImportError:
-        return False
-    return True
-
-
 def stub_class(element) -> type:
     """A do-nothing component whose variables are an SSD element's connectors."""
-    inputs = tuple(Var(c.name, c.unit, "", c.type, 0 if c.type == "Integer" else 0.0)
-                   for c in element.connectors if c.kind == "input")
-    outputs = tuple(Var(c.name, c.unit, "", c.type, 0 if c.type == "Integer" else 0.0)
-                    for c in element.connectors if c.kind == "output")
+    def var(c):
+        return Var(c.name, c.unit, "", c.type, 0 if c.type == "Integer" else 0.0)
 
-    class Stub(Component):
-        NAME = element.name
-        INPUTS = inputs
-        OUTPUTS = outputs
-
-        @classmethod
-        def default_params(cls):
-            return NoParams()
-
-        def reset(self):
-            pass
-
-        def step(self, t, dt):
-            pass
-
-    Stub.__name__ = f"Stub_{element.name}"
-    return Stub
-
-
-def registry_with_stubs(system) -> dict:
-    """The real component classes where their modules exist, stubs from the SSD otherwise."""
-    from quadfdi.components import component_class
-
-    out = {}
-    for el in system.elements:
-        out[el.stem] = component_class(el.stem) if importable(el.stem) else stub_class(el)
-    return out
+    return make_component(element.name,
+                          tuple(var(c) for c in element.connectors if c.kind == "input"),
+                          tuple(var(c) for c in element.connectors if c.kind == "output"))

@@ -18,7 +18,7 @@ import pytest
 
 from quadfdi.orchestrator.campaign import (SUMMARY_COLUMNS, TIMING_COLUMNS, load_spec,
                                            read_progress, read_table, run_campaign, summary_row)
-from quadfdi.orchestrator.campaign_report import format_summary, tradeoff
+from quadfdi.orchestrator.campaign.report import format_summary, tradeoff
 from quadfdi.orchestrator.cli import main
 from quadfdi.orchestrator.errors import InputFileError
 
@@ -186,22 +186,22 @@ def test_report_tradeoff_and_summary():
 def test_progress_bar_only_on_a_terminal():
     import io
 
-    from quadfdi.orchestrator.campaign import _Bar
+    from quadfdi.orchestrator.campaign.campaign import CaseProgress
 
     class Tty(io.StringIO):
         def isatty(self):
             return True
 
     s = Tty()
-    bar = _Bar(4, 1, True, s)
+    bar = CaseProgress(4, 1, True, s)
     bar.update({"status": "completed"})
     bar.close()
     assert "2/4 cases" in s.getvalue() and s.getvalue().endswith("\n")
     s = Tty()
-    _Bar(4, 0, False, s).update({"status": "failed"})  # --quiet
+    CaseProgress(4, 0, False, s).update({"status": "failed"})  # --quiet
     assert s.getvalue() == ""
     s = io.StringIO()  # not a terminal
-    _Bar(4, 0, True, s).update({"status": "completed"})
+    CaseProgress(4, 0, True, s).update({"status": "completed"})
     assert s.getvalue() == ""
 
 
@@ -247,7 +247,7 @@ def test_one_and_two_workers_give_the_same_table(local_runs):
             "tracking_after_fault.png", "summary.txt", "progress.jsonl"} <= names
     assert "faulty flights 4: detected 2 (50 %)" in (out / "summary.txt").read_text()
     # a case file reruns on its own to the same summary
-    from quadfdi.orchestrator.engine import run_scenario
+    from quadfdi.orchestrator.run import run_scenario
 
     again = summary_row(run_scenario(out / "cases" / "c0003.json", quiet=True, plots=False))
     assert {k: v for k, v in again.items() if k != "wall_time"} == \
@@ -365,7 +365,6 @@ def _stop(proc: subprocess.Popen) -> None:
 @pytest.fixture
 def dask_cluster(tmp_path):
     """A Dask scheduler and two single-threaded workers on 127.0.0.1, stopped afterwards."""
-    pytest.importorskip("distributed")
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     dask = str(VENV_BIN / "dask")

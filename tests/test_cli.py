@@ -78,14 +78,16 @@ def test_failing_component_exits_1(tmp_path, capsys, monkeypatch):
     assert "'wind'" in s["error"] and "t = 0.05" in s["error"] and "on fire" in s["error"]
 
 
-def test_cosim_engine_runs_the_fmus(tmp_path, capsys):
-    from quadfdi.orchestrator.cosim import BUILD_DIR
-
+@pytest.mark.integration
+def test_cosim_engine_builds_missing_fmus_and_runs_them(tmp_path, capsys):
+    fmus = tmp_path / "fmus"
     assert main(["run", str(_hover(tmp_path)), "--engine", "cosim", "--out", str(tmp_path),
-                 "--quiet", "--no-plots"]) == 0
+                 "--quiet", "--no-plots", "--fmu-dir", str(fmus)]) == 0
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["engine"] == "cosim" and summary["status"] == "completed"
-    assert (BUILD_DIR / "plant.fmu").is_file()  # built on demand when missing
+    # built on demand: the open-loop system's three, none of the others
+    assert sorted(p.name for p in fmus.glob("*.fmu")) == ["plant.fmu", "trajectory.fmu",
+                                                          "wind.fmu"]
 
 
 def test_usage_errors_exit_2(tmp_path, capsys):

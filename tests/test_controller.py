@@ -3,13 +3,25 @@ import random
 
 import pytest
 
-from quadfdi.components.base import with_values
+from quadfdi.components.airframe import HUMMINGBIRD
+from quadfdi.components.allocation import allocate3, allocate4, inverse_mixers
 from quadfdi.components.controller import Controller, ControllerParams
-from quadfdi.components.plant import HUMMINGBIRD
+from quadfdi.components.params import with_values
 from quadfdi.components.rigidbody import mixer
 
 IDX = Controller.input_index()
 M = mixer(HUMMINGBIRD.l_w, HUMMINGBIRD.l_l, HUMMINGBIRD.mu)
+MINV, MINV3 = inverse_mixers(HUMMINGBIRD.l_w, HUMMINGBIRD.l_l, HUMMINGBIRD.mu)
+FMAX = HUMMINGBIRD.f_max
+
+
+def alloc4(*want):
+    return allocate4(MINV, FMAX, *want)
+
+
+def alloc3(lost0, *want):
+    keep, mi = MINV3[lost0]
+    return allocate3(keep, mi, FMAX, *want)
 
 
 def mix(f):
@@ -31,38 +43,36 @@ def test_hover_commands_hover_thrust():
 
 
 def test_four_rotor_allocation_inverts_the_plant_mixer():
-    c = Controller()
     rng = random.Random(1)
     for _ in range(200):
         want = (rng.uniform(5, 12), rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1),
                 rng.uniform(-0.01, 0.01))
-        f = c._allocate4(*want)
+        f = alloc4(*want)
         assert mix(f) == pytest.approx(list(want), abs=1e-12)
 
 
 def test_saturation_gives_up_yaw_first_and_stays_in_limits():
-    c = Controller()
-    f = c._allocate4(7.0, 0.0, 0.0, 0.5)  # far more yaw than four rotors can give
+    f = alloc4(7.0, 0.0, 0.0, 0.5)  # far more yaw than four rotors can give
     assert all(0.0 <= v <= HUMMINGBIRD.f_max for v in f)
     got = mix(f)
     assert got[0] == pytest.approx(7.0, abs=1e-12)  # thrust kept
     assert got[1] == pytest.approx(0.0, abs=1e-12) and got[2] == pytest.approx(0.0, abs=1e-12)
     assert 0.0 < got[3] < 0.5
-    f = c._allocate4(40.0, 0.0, 0.0, 0.0)
+    f = alloc4(40.0, 0.0, 0.0, 0.0)
     assert f == [HUMMINGBIRD.f_max] * 4
 
 
 @pytest.mark.parametrize("lost", [1, 2, 3, 4])
 def test_three_rotor_allocation(lost):
-    c = Controller()
-    want = (7.0, 0.02, -0.01)
-    f = c._allocate3(lost - 1, *want)
+    opposite = (lost + 1) % 4  # 0-based index of the rotor diagonally opposite the lost one
+    # a torque the opposite rotor can give (it pushes), with a small one about the other diagonal
+    want = (7.0, 0.3 * M[1][opposite] + 0.01, 0.3 * M[2][opposite] - 0.01)
+    f = alloc3(lost - 1, *want)
     assert f[lost - 1] == 0.0
-    got = mix(f)
-    if all(0.0 < v < HUMMINGBIRD.f_max for i, v in enumerate(f) if i != lost - 1):
-        assert got[:3] == pytest.approx(list(want), abs=1e-12)
+    assert all(0.0 < v < FMAX for i, v in enumerate(f) if i != lost - 1), f
+    assert mix(f)[:3] == pytest.approx(list(want), abs=1e-12)
     # a torque the opposite rotor would have to pull for is dropped, not turned into thrust loss
-    f = c._allocate3(lost - 1, 7.0, -0.3 * M[1][(lost + 1) % 4], -0.3 * M[2][(lost + 1) % 4])
+    f = alloc3(lost - 1, 7.0, -0.3 * M[1][opposite], -0.3 * M[2][opposite])
     assert all(0.0 <= v <= HUMMINGBIRD.f_max for v in f)
     assert mix(f)[0] == pytest.approx(7.0, abs=1e-9)
 

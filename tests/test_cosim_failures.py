@@ -6,7 +6,7 @@ import json
 import pytest
 
 from quadfdi.orchestrator.cli import main
-from quadfdi.orchestrator.engine import build_master
+from quadfdi.orchestrator.run import build_master
 from quadfdi.orchestrator.scenario import load_scenario
 
 # alpha[2] driven past its range [0, 1] by a bias at 0.05 s (an override would be refused when

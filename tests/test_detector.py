@@ -4,9 +4,13 @@ import pytest
 
 from quadfdi.components import detector_gains
 from quadfdi.components.controller import Controller
-from quadfdi.components.design import DEFAULT_POLES, design_gains
-from quadfdi.components.detector import FaultDetector, decide
+from quadfdi.components.detector import (DEFAULT_DETECTOR, FaultDetector, decide,
+                                         measured_terms, model_derivative, observer_constants,
+                                         rates)
 from quadfdi.components.plant import Plant
+from quadfdi.components.rigidbody import (PITCH_SIGN, ROLL_SIGN, YAW_SIGN, body_rates,
+                                          body_z_axis, gyro, h_times, hdot_omega)
+from quadfdi.orchestrator.design import DEFAULT_POLES, design_gains
 
 OUT = FaultDetector.output_index()
 DT = 1e-3
@@ -128,23 +132,46 @@ def test_state_round_trip():
     assert det.y == other.y
 
 
-def test_loop_form_of_the_model_matches_model_derivative():
-    """The 1 ms loop's derivative (_rates) equals model_derivative built from the shared helpers."""
+def _reference_model(xh, x, f, alpha_hat, p):
+    """eqs. (33)/(40) without L through rigidbody's helpers: B(x) Lambda (I - alpha) F column
+    by column, h(x_hat) term by term."""
     import math
+
+    phi, theta, psi = x[0], x[1], x[2]
+    zx, zy, zz = body_z_axis(phi, theta, psi)
+    out = list(xh[6:12])
+    pr, qr, rr = body_rates(xh[0], xh[1], xh[6], xh[7], xh[8])
+    h_rot = -sum(YAW_SIGN[i] * p.I_rotor * math.sqrt(f[i] / p.k_f) for i in range(4))
+    gx, gy, gz = gyro(pr, qr, rr, p.J_x, p.J_y, p.J_z, h_rot)
+    b = h_times(xh[0], xh[1], -(gx + p.drag_p * pr) / p.J_x, -(gy + p.drag_q * qr) / p.J_y,
+                -(gz + p.drag_r * rr) / p.J_z)
+    a = hdot_omega(xh[0], xh[1], xh[6], xh[7], xh[8])
+    out += [a[0] + b[0], a[1] + b[1], a[2] + b[2], -p.drag_x * xh[9] / p.mass,
+            -p.drag_y * xh[10] / p.mass, p.g - p.drag_z * xh[11] / p.mass]
+    for i in range(4):
+        col = h_times(phi, theta, ROLL_SIGN[i] * p.l_w / p.J_x, PITCH_SIGN[i] * p.l_l / p.J_y,
+                      YAW_SIGN[i] * p.mu / p.J_z) + (-zx / p.mass, -zy / p.mass, -zz / p.mass)
+        w = (1.0 - alpha_hat[i]) * f[i]
+        for k in range(6):
+            out[6 + k] += col[k] * w
+    return out
+
+
+def test_the_observer_model_matches_the_shared_helpers():
+    """rates/model_derivative (the 1 ms loop's form) equal the model written out column by
+    column with rigidbody's helpers."""
     import random
 
-    from quadfdi.components.rigidbody import YAW_SIGN, body_z_axis
-
-    det = FaultDetector()
+    c = observer_constants(DEFAULT_DETECTOR)
     rng = random.Random(5)
     for _ in range(50):
         x = [rng.uniform(-0.7, 0.7) for _ in range(3)] + [rng.uniform(-3, 3) for _ in range(9)]
         xh = [v + rng.uniform(-0.05, 0.05) for v in x]
         f = [rng.uniform(0, 6) for _ in range(4)]
         a = [rng.uniform(0, 1) for _ in range(4)]
+        want = _reference_model(xh, x, f, a, DEFAULT_DETECTOR)
+        assert model_derivative(xh, x, f, a, c) == pytest.approx(want, rel=1e-12, abs=1e-12)
         w = [(1 - ai) * fi for ai, fi in zip(a, f)]
-        ct = math.cos(x[1])
-        bx = (math.sin(x[0]), math.cos(x[0]), ct, math.sin(x[1]) / ct, *body_z_axis(*x[:3]))
-        h = -sum(YAW_SIGN[i] * det._ip_kf * math.sqrt(f[i]) for i in range(4))
-        fast = xh[6:12] + det._rates(xh, bx, w, h)
-        assert fast == pytest.approx(det.model_derivative(xh, x, f, a), rel=1e-12, abs=1e-12)
+        h = -sum(YAW_SIGN[i] * c.ip_kf * (f[i] ** 0.5) for i in range(4))
+        assert xh[6:12] + rates(xh, measured_terms(x), w, h, c) == pytest.approx(
+            want, rel=1e-12, abs=1e-12)

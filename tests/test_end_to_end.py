@@ -7,9 +7,7 @@ import json
 
 import pytest
 
-from quadfdi.orchestrator.engine import run_scenario
-
-pytest.importorskip("quadfdi.components.controller")
+from quadfdi.orchestrator.run import run_scenario
 
 
 def test_short_rotor_loss_on_the_default_system(tmp_path):

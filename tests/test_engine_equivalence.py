@@ -6,9 +6,8 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 import pytest
 
-from quadfdi.fmus.build import build_fmus
-from quadfdi.orchestrator.cases import CASES, SCENARIOS
-from quadfdi.orchestrator.engine import run_scenario
+from quadfdi.orchestrator.paper_cases import CASES, SCENARIOS
+from quadfdi.orchestrator.run import run_scenario
 
 pytestmark = pytest.mark.slow
 
@@ -26,9 +25,7 @@ def _both(args):
 
 
 @pytest.fixture(scope="module")
-def results(tmp_path_factory):
-    fmu_dir = tmp_path_factory.mktemp("fmus")
-    build_fmus(fmu_dir)
+def results(fmu_dir, tmp_path_factory):
     jobs = [(str(SCENARIOS / f), str(fmu_dir), str(tmp_path_factory.mktemp(f.split(".")[0])))
             for _, f in CASES]
     # fresh interpreters: a forked worker would inherit FMU modules this process loaded from

@@ -4,20 +4,12 @@ from pathlib import Path
 
 import pytest
 
-from quadfdi.fmus.build import build_fmus
-from quadfdi.orchestrator.fmu_slave import FmuSlave
+from quadfdi.orchestrator.slaves.fmu import FmuSlave
 from quadfdi.orchestrator.scenario import DEFAULT_SYSTEM
-from quadfdi.orchestrator.ssd import load_ssd
+from quadfdi.orchestrator.system.ssd import load_ssd
 
 pytestmark = pytest.mark.slow
 DT = 1e-3
-
-
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fmus")
-    build_fmus(out)
-    return out
 
 
 class Loop:

@@ -17,16 +17,10 @@ from pathlib import Path
 
 import pytest
 
-import fmu_build
 import fmu_cases
 from quadfdi.fmus.build import FMU_NAMES
 
 HERE = Path(__file__).resolve().parent
-
-
-@pytest.fixture(scope="session")
-def fmus(tmp_path_factory):
-    return fmu_build.built_fmus(tmp_path_factory)
 
 
 def _clean_env() -> dict:

@@ -1,4 +1,4 @@
-"""The FMU support module's slave class called directly, without an FMU binary.
+"""The FMU adapter's slave class called directly, without an FMU binary.
 
 Covers what the five components do not exercise yet: a tunable parameter, outputs read during
 initialization, and the FMU state dict. The component is a first-order decay defined here.
@@ -12,8 +12,10 @@ from dataclasses import dataclass
 import pytest
 from pythonfmu.enums import Fmi2Status
 
-from quadfdi.components.base import Component, Var, param
-from quadfdi.fmus.quadfdi_fmu_support import ComponentSlave, StateError
+from quadfdi.components.interface import Component, Var
+from quadfdi.components.params import param
+from quadfdi.components.errors import StateError
+from quadfdi.fmus.adapter import ComponentSlave
 
 
 @dataclass(frozen=True)

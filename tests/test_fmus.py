@@ -16,27 +16,16 @@ from xml.etree import ElementTree as ET
 import pytest
 from fmpy.validation import validate_fmu
 
-import fmu_build
 import fmu_cases
 from fmu_driver import DISCARD, FATAL, OK, Fmu, run
 
 from quadfdi.components import component_class
-from quadfdi.components.base import param_meta, param_values
+from quadfdi.components.params import param_meta, param_values
 from quadfdi.fmus.build import FMU_NAMES, BuildError, build_fmus, validate_fmus
-from quadfdi.fmus.model_description import UnitError, base_units
+from quadfdi.components.units import UnitError, base_units
 
 HERE = Path(__file__).resolve().parent
 ERROR = 3
-
-
-@pytest.fixture(scope="session")
-def fmus(tmp_path_factory):
-    return fmu_build.built_fmus(tmp_path_factory)
-
-
-@pytest.fixture(scope="session")
-def unzipped(tmp_path_factory):
-    return fmu_build.unzipped_fmus(tmp_path_factory)
 
 
 def _md(path: Path) -> ET.Element:
@@ -125,9 +114,10 @@ def test_fmu_carries_its_own_uniquely_named_code(fmus, name):
         names = json.loads(zf.read("resources/quadfdi_fmu.json"))
         assert zf.read("resources/slavemodule.txt").decode() == f"quadfdi_{name}"
         requirements = zf.read("resources/requirements.txt").decode()
-    assert names["support"].startswith(f"quadfdi_fmu_support_{name}_")
+    assert names["fmu_package"].startswith(f"quadfdi_fmu_{name}_")
     assert names["components"].startswith(f"quadfdi_components_{name}_")
-    assert f"resources/{names['support']}.py" in files
+    for f in ("__init__.py", "adapter.py", "pythonfmu07.py"):
+        assert f"resources/{names['fmu_package']}/{f}" in files
     for p in (HERE.parent / "components").glob("*.py"):
         assert f"resources/{names['components']}/{p.name}" in files
     assert not any(f.startswith(("resources/components/", "resources/quadfdi/")) for f in files)

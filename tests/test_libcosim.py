@@ -25,15 +25,11 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("libcosimpy")
-
-import fmu_build  # noqa: E402
-
-from quadfdi.orchestrator.engine import run_scenario  # noqa: E402
-from quadfdi.orchestrator.errors import SlaveError  # noqa: E402
-from quadfdi.orchestrator.libcosim import (NS, assemble_system, libcosim_scenario,  # noqa: E402
-                                           run_libcosim)
-from quadfdi.orchestrator.scenario import DEFAULT_SYSTEM, load_scenario  # noqa: E402
+from quadfdi.orchestrator.errors import SlaveError
+from quadfdi.orchestrator.libcosim_reference import (NS, assemble_system, libcosim_scenario,
+                                                     run_libcosim)
+from quadfdi.orchestrator.run import run_scenario
+from quadfdi.orchestrator.scenario import DEFAULT_SYSTEM, load_scenario
 
 SCENARIOS = DEFAULT_SYSTEM / "scenarios"
 TOL = 1e-9
@@ -88,9 +84,7 @@ def _compare(a: tuple, b: tuple) -> tuple[float, tuple | None]:
 
 
 @pytest.fixture(scope="module")
-def system(tmp_path_factory):
-    fmus = fmu_build.built_fmus(tmp_path_factory)
-    fmu_dir = next(iter(fmus.values())).parent
+def system(fmu_dir, tmp_path_factory):
     return fmu_dir, assemble_system(fmu_dir, dest=tmp_path_factory.mktemp("libcosim_system"))
 
 
@@ -141,7 +135,7 @@ def test_libcosim_copy_of_a_scenario(tmp_path):
 
 
 def test_grid_times_survive_libcosim_truncation():
-    from quadfdi.orchestrator.libcosim import _grid_time
+    from quadfdi.orchestrator.libcosim_reference import _grid_time
 
     assert all(int(_grid_time(k, 0.001) * NS) == k * 1_000_000 for k in range(0, 20001))
 

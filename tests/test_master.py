@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from mocks import REGISTRY, Counter, CounterParams, write_scenario
-from quadfdi.orchestrator.engine import build_master, run_scenario
+from quadfdi.orchestrator.run import build_master, run_scenario
 from quadfdi.orchestrator.master import GAUSS_SEIDEL, Master, Observer
 from quadfdi.orchestrator.scenario import load_scenario
 from quadfdi.orchestrator.slaves import InProcessSlave
@@ -177,7 +177,7 @@ def test_recorder_interval_keeps_the_last_step(tmp_path):
 
 
 def test_ssd_connector_that_disagrees_with_its_class_is_refused(tmp_path):
-    from quadfdi.components.base import Var
+    from quadfdi.components.interface import Var
     from quadfdi.orchestrator.errors import InputFileError
 
     class IntRelay(REGISTRY["relay"]):

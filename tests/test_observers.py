@@ -133,7 +133,7 @@ def test_progress_bar_draws_and_ends_the_line():
 
 def test_no_progress_bar_when_not_a_terminal(tmp_path, capsys):
     from mocks import OPEN_LOOP, write_scenario
-    from quadfdi.orchestrator.engine import run_scenario
+    from quadfdi.orchestrator.run import run_scenario
 
     path = write_scenario(tmp_path, "s.json", system=str(OPEN_LOOP), end=0.05, stepSize=0.001)
     run_scenario(path, quiet=False, plots=False)

@@ -1,7 +1,7 @@
 """The paper's cases (§5) in the closed loop, in-process, with the targets of the issue."""
 import pytest
 
-from quadfdi.orchestrator.cases import predicted_spin_rate, run_cases
+from quadfdi.orchestrator.paper_cases import predicted_spin_rate, run_cases
 
 pytestmark = pytest.mark.slow
 

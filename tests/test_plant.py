@@ -4,9 +4,11 @@ import math
 
 import pytest
 
-from quadfdi.components.base import ParameterError, with_values
-from quadfdi.components.plant import HUMMINGBIRD, Plant, PlantParams
-from quadfdi.components.rigidbody import mixer
+from quadfdi.components.airframe import HUMMINGBIRD, ModelParams, PlantParams, model_of
+from quadfdi.components.params import ParameterError, with_values
+from quadfdi.components.plant import Plant, constants, derivative
+from quadfdi.components.rigidbody import (body_rates, body_z_axis, gyro, h_times, hdot_omega,
+                                          mixer)
 
 DT = 1e-3
 IDX = Plant.input_index()
@@ -149,15 +151,41 @@ def test_bad_parameters_are_refused(name, value):
     assert name in str(err.value)
 
 
+def _reference_derivative(s, fe, h_rotor, wf, wm, p: PlantParams):
+    """eqs. (1)-(7) through rigidbody's helpers, one term at a time."""
+    phi, theta, psi = s[0], s[1], s[2]
+    phid, thetad, psid = s[6], s[7], s[8]
+    jx, jy, jz = p.inertia
+    tx, ty, tz = ((fe[1] + fe[2] - fe[0] - fe[3]) * p.l_w, (fe[0] + fe[1] - fe[2] - fe[3]) * p.l_l,
+                  (fe[1] - fe[0] + fe[3] - fe[2]) * p.mu)
+    pr, qr, rr = body_rates(phi, theta, phid, thetad, psid)
+    px, py, pz = gyro(pr, qr, rr, jx, jy, jz, h_rotor)
+    w = ((tx - px - p.drag_p * pr + wm[0]) / jx, (ty - py - p.drag_q * qr + wm[1]) / jy,
+         (tz - pz - p.drag_r * rr + wm[2]) / jz)
+    a = hdot_omega(phi, theta, phid, thetad, psid)
+    b = h_times(phi, theta, *w)
+    z = body_z_axis(phi, theta, psi)
+    m, thrust = p.mass, sum(fe)
+    return [phid, thetad, psid, s[9], s[10], s[11], a[0] + b[0], a[1] + b[1], a[2] + b[2],
+            (-thrust * z[0] - p.drag_x * s[9] + wf[0]) / m,
+            (-thrust * z[1] - p.drag_y * s[10] + wf[1]) / m,
+            (-thrust * z[2] - p.drag_z * s[11] + wf[2]) / m + p.g]
+
+
 def test_inlined_derivative_matches_the_shared_helpers():
     """The hot-loop derivative equals the one built from rigidbody's helpers."""
     import random
     rng = random.Random(3)
-    plant = Plant()
+    c = constants(HUMMINGBIRD)
     for _ in range(50):
         s = ([rng.uniform(-0.8, 0.8) for _ in range(3)] + [rng.uniform(-5, 5) for _ in range(3)]
              + [rng.uniform(-6, 6) for _ in range(6)])
         args = ([rng.uniform(0, 6) for _ in range(4)], rng.uniform(-0.01, 0.01),
                 [rng.uniform(-2, 2) for _ in range(3)], [rng.uniform(-0.1, 0.1) for _ in range(3)])
-        assert plant._deriv(s, *args) == pytest.approx(plant._deriv_reference(s, *args),
-                                                       rel=1e-12, abs=1e-12)
+        assert derivative(s, *args, c) == pytest.approx(
+            _reference_derivative(s, *args, HUMMINGBIRD), rel=1e-12, abs=1e-12)
+
+
+def test_the_model_defaults_describe_the_default_airframe():
+    """ModelParams (what controller and detector assume) is the default airframe exactly."""
+    assert dataclasses.asdict(ModelParams()) == model_of(HUMMINGBIRD)

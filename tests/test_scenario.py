@@ -10,11 +10,12 @@ from pathlib import Path
 
 import pytest
 
-from mocks import DATA, OPEN_LOOP, registry_with_stubs, write_scenario
+from mocks import DATA, OPEN_LOOP, write_scenario
+from quadfdi.components import REGISTRY
 from quadfdi.orchestrator.cli import main
 from quadfdi.orchestrator.errors import InputFileError
 from quadfdi.orchestrator.scenario import DEFAULT_SYSTEM, load_scenario
-from quadfdi.orchestrator.ssd import load_ssd
+from quadfdi.orchestrator.system.ssd import load_ssd
 
 BAD = DATA / "bad_scenarios"
 SCENARIOS = sorted((DEFAULT_SYSTEM / "scenarios").glob("*.json"))
@@ -98,7 +99,7 @@ def test_cli_bad_scenario_in_a_fresh_process(tmp_path):
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
 def test_project_scenarios_load(path):
-    registry = registry_with_stubs(load_ssd(DEFAULT_SYSTEM))
+    registry = REGISTRY
     sc = load_scenario(path, registry)
     assert sc.step_size == 0.001
     assert sc.n_steps == round(sc.end / 0.001)
@@ -114,7 +115,7 @@ def test_project_scenarios_cover_the_paper_cases():
                      "square_rotor2_loss", "square_rotor1_loss", "square_rotor3_loss",
                      "square_rotor4_loss", "square_gust_rotor2_loss", "square_gust",
                      "hover_rotor2_loss"}
-    registry = registry_with_stubs(load_ssd(DEFAULT_SYSTEM))
+    registry = REGISTRY
     hover = load_scenario(DEFAULT_SYSTEM / "scenarios" / "hover_rotor2_loss.json", registry)
     assert hover.params["trajectory"].n_waypoints == 1 and hover.end == 30.0
     gust = load_scenario(DEFAULT_SYSTEM / "scenarios" / "square_gust_rotor2_loss.json", registry)
@@ -153,7 +154,7 @@ def test_vector_parameter_as_list_defaults_variable_and_yaml(tmp_path):
 def test_scenario_without_system_uses_the_project_ssp(tmp_path):
     path = tmp_path / "s.json"
     path.write_text(json.dumps({"end": 1.0}))
-    sc = load_scenario(path, registry_with_stubs(load_ssd(DEFAULT_SYSTEM)))
+    sc = load_scenario(path, REGISTRY)
     assert sc.system_path == DEFAULT_SYSTEM
     assert sc.step_size == 0.001  # from the SSD's osp:FixedStepAlgorithm
     assert Path(DEFAULT_SYSTEM, "SystemStructure.ssd").is_file()

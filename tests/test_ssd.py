@@ -8,11 +8,11 @@ from pathlib import Path
 import pytest
 from lxml import etree
 
-from mocks import MOCK_SYSTEM, OPEN_LOOP, importable
+from mocks import MOCK_SYSTEM, OPEN_LOOP
 from quadfdi.components import component_class
 from quadfdi.orchestrator.errors import InputFileError
 from quadfdi.orchestrator.scenario import DEFAULT_SYSTEM
-from quadfdi.orchestrator.ssd import check_connectors, load_ssd
+from quadfdi.orchestrator.system.ssd import check_connectors, load_ssd
 
 SSD = DEFAULT_SYSTEM / "SystemStructure.ssd"
 
@@ -55,8 +55,6 @@ def test_project_ssd_model():
 
 @pytest.mark.parametrize("name", ["plant", "trajectory", "wind", "controller", "detector"])
 def test_ssd_connectors_agree_with_component_classes(name):
-    if not importable(name):
-        pytest.skip(f"quadfdi.components.{name} does not exist yet")
     system = load_ssd(DEFAULT_SYSTEM)
     problems = check_connectors(system, {name: component_class(name)})
     assert problems == [], "\n".join(map(str, problems))
@@ -69,7 +67,7 @@ def test_open_loop_ssd_agrees_with_classes():
 
 
 def test_check_connectors_reports_drift():
-    from quadfdi.components.base import Component, Var
+    from quadfdi.components.interface import Component, Var
 
     class Drifted(Component):
         INPUTS = (Var("x", "m", ""),)  # SSD says unit '1'

@@ -17,16 +17,16 @@ from lxml import etree
 from mocks import DATA
 from quadfdi.components import component_class
 from quadfdi.orchestrator.cli import main
-from quadfdi.orchestrator.engine import build_master
+from quadfdi.orchestrator.run import build_master
 from quadfdi.orchestrator.errors import InputFileError
 from quadfdi.orchestrator.scenario import DEFAULT_SYSTEM, load_scenario
-from quadfdi.orchestrator.ssd import load_ssd
-from quadfdi.orchestrator.ssp import main as ssp_main
-from quadfdi.orchestrator.ssp import open_ssp, pack_ssp
-from quadfdi.orchestrator.ssv import PARAMETER_SETS
+from quadfdi.orchestrator.system.ssd import load_ssd
+from quadfdi.components import component_names, parameter_set_file
+from quadfdi.orchestrator.system.archive import open_ssp
+from quadfdi.orchestrator.system.pack import pack_ssp
 
 BAD = DATA / "bad_ssp"
-NAMES = ("plant", "controller", "detector", "trajectory", "wind")
+NAMES = component_names()
 
 # case -> (file the message names, a piece of the field, a piece of the value or None)
 EXPECTED = {
@@ -167,7 +167,7 @@ def test_pack_writes_ssd_sets_and_fmus_reproducibly(tmp_path):
     assert a.read_bytes() == b.read_bytes()
     with zipfile.ZipFile(a) as z:
         names = z.namelist()
-        assert names == (["SystemStructure.ssd"] + [PARAMETER_SETS[n] for n in NAMES]
+        assert names == (["SystemStructure.ssd"] + [parameter_set_file(n) for n in NAMES]
                          + [f"resources/{n}.fmu" for n in NAMES])
         ssd = (DEFAULT_SYSTEM / "SystemStructure.ssd").read_bytes()
         assert z.read("SystemStructure.ssd") == ssd
@@ -187,7 +187,7 @@ def test_packed_archive_validates_and_loads_with_the_same_parameters(tmp_path):
     with zipfile.ZipFile(ssp) as z:
         assert ssd_schema.validate(etree.fromstring(z.read("SystemStructure.ssd")))
         for n in NAMES:
-            assert ssv_schema.validate(etree.fromstring(z.read(PARAMETER_SETS[n]))), n
+            assert ssv_schema.validate(etree.fromstring(z.read(parameter_set_file(n)))), n
 
     system = load_ssd(ssp)
     assert system.file == ssp and system.archive == ssp
@@ -217,12 +217,12 @@ def test_missing_fmu_is_an_error_unless_allowed(tmp_path, capsys):
         assert "resources/detector.fmu" not in z.namelist()
         assert "resources/plant.fmu" in z.namelist() and "detector.ssv" in z.namelist()
 
-    args = ["--ssd-dir", str(DEFAULT_SYSTEM), "--fmu-dir", str(fmus), "--out",
+    args = ["ssp", "--ssd-dir", str(DEFAULT_SYSTEM), "--fmu-dir", str(fmus), "--out",
             str(tmp_path / "cli.ssp")]
-    assert ssp_main(args) == 2
+    assert main(args) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "detector.fmu" in err[0]
-    assert ssp_main(args + ["--allow-missing-fmus"]) == 0
+    assert main(args + ["--allow-missing-fmus"]) == 0
     assert capsys.readouterr().out.strip() == str(tmp_path / "cli.ssp")
 
 

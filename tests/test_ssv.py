@@ -12,14 +12,18 @@ from lxml import etree
 
 from mocks import MOCK_SYSTEM, OPEN_LOOP
 from quadfdi.components import component_class
-from quadfdi.components.base import param_names, param_values
-from quadfdi.orchestrator.engine import build_master
+from quadfdi.components.params import param_names, param_values
+from quadfdi.orchestrator.run import build_master
 from quadfdi.orchestrator.errors import InputFileError
 from quadfdi.orchestrator.scenario import DEFAULT_SYSTEM, load_scenario
-from quadfdi.orchestrator.ssd import load_ssd
-from quadfdi.orchestrator.ssv import PARAMETER_SETS, load_ssv, main, stale_files, write_all
+from quadfdi.orchestrator.system.ssd import load_ssd
+from quadfdi.components import component_names, parameter_set_file
+from quadfdi.orchestrator.cli import main as cli
+from quadfdi.orchestrator.system.parameter_sets import stale_files, write_all
+from quadfdi.orchestrator.system.ssv import load_ssv
 
-NAMES = tuple(PARAMETER_SETS)
+NAMES = component_names()
+PARAMETER_SETS = {n: parameter_set_file(n) for n in NAMES}
 
 
 def _schema(name: str) -> etree.XMLSchema:
@@ -30,7 +34,7 @@ def _schema(name: str) -> etree.XMLSchema:
 
 def test_sets_equal_what_the_generator_makes_of_the_defaults(tmp_path):
     assert stale_files(DEFAULT_SYSTEM) == []
-    assert main(["--dir", str(DEFAULT_SYSTEM)]) == 0
+    assert cli(["params", "--dir", str(DEFAULT_SYSTEM)]) == 0
     written = write_all(tmp_path)
     for path in written:
         assert path.read_bytes() == (DEFAULT_SYSTEM / path.name).read_bytes(), path.name
@@ -39,12 +43,12 @@ def test_sets_equal_what_the_generator_makes_of_the_defaults(tmp_path):
         '<ssv:Real value="1.0"', 'name="turbulence_tau" description="correlation time of the '
         'turbulence"><ssv:Real value="2.0"'))
     assert stale_files(tmp_path) == [tmp_path / "wind.ssv"]
-    assert main(["--dir", str(tmp_path)]) == 1
+    assert cli(["params", "--dir", str(tmp_path)]) == 1
 
 
 def test_design_writes_the_same_detector_set(tmp_path):
     from quadfdi.components import detector_gains
-    from quadfdi.components.design import write_detector_ssv
+    from quadfdi.orchestrator.design import write_detector_ssv
 
     path = write_detector_ssv(detector_gains.L, detector_gains.XI, tmp_path)
     assert path.read_bytes() == (DEFAULT_SYSTEM / "detector.ssv").read_bytes()

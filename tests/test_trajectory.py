@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from quadfdi.components.base import ParameterError, with_values
+from quadfdi.components.params import ParameterError, with_values
 from quadfdi.components.trajectory import (SQUARE, Trajectory, TrajectoryParams, final_waypoint,
                                            waypoints)
 

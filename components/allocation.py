@@ -1,0 +1,86 @@
+"""Control allocation: rotor thrusts from a collective thrust and body torques (inverse of eq. 4).
+
+Pure functions over the inverse mixer matrices, which :func:`inverse_mixers` computes once:
+
+* :func:`allocate4` -- four rotors; when a rotor would leave [0, f_max] the yaw torque yields
+  first, then the thrusts are clipped;
+* :func:`allocate3` -- three rotors for (thrust, roll, pitch) after one is given up, attitude
+  before thrust (see its docstring).
+"""
+from __future__ import annotations
+
+import math
+
+__all__ = ["inverse_mixers", "allocate4", "allocate3"]
+
+
+def inverse_mixers(lw: float, ll: float, mu: float):
+    """``(minv, minv3)``: the inverse of the 4x4 mixer of eq. (4) (rows: rotors; columns: T,
+    tau_phi, tau_theta, tau_psi), and for each rotor that may be lost ``(kept rotors, 3x3
+    inverse)`` of the map from the three kept thrusts to (T, tau_phi, tau_theta)."""
+    import numpy as np
+
+    from .rigidbody import mixer
+
+    m4 = np.array(mixer(lw, ll, mu))
+    minv = tuple(tuple(float(v) for v in row) for row in np.linalg.inv(m4))
+    minv3 = []
+    for lost in range(4):
+        keep = [i for i in range(4) if i != lost]
+        m3 = m4[:3][:, keep]
+        minv3.append((tuple(keep), tuple(tuple(float(v) for v in r) for r in np.linalg.inv(m3))))
+    return minv, tuple(minv3)
+
+
+def allocate4(mi, fmax: float, thrust: float, tx: float, ty: float, tz: float) -> list:
+    """Rotor thrusts from (T, tau) through the inverse mixer ``mi``; yaw yields first to
+    saturation."""
+    base = [mi[i][0] * thrust + mi[i][1] * tx + mi[i][2] * ty for i in range(4)]
+    yaw = [mi[i][3] * tz for i in range(4)]
+    k = 1.0
+    for b, w in zip(base, yaw):
+        if b + w > fmax and w > 0.0:
+            k = min(k, max(0.0, (fmax - b) / w))
+        elif b + w < 0.0 and w < 0.0:
+            k = min(k, max(0.0, -b / w))
+    return [min(max(b + k * w, 0.0), fmax) for b, w in zip(base, yaw)]
+
+
+def allocate3(keep, mi, fmax: float, thrust: float, tx: float, ty: float) -> list:
+    """Three remaining rotors ``keep`` (with the 3x3 inverse ``mi``) for (T, tau_phi,
+    tau_theta), attitude before thrust.
+
+    The rotor opposite the lost one carries no collective thrust (its row has no T term): it
+    alone sets the torque about the lost rotor's diagonal, and can only push. A request it
+    cannot meet loses just that torque component (the other diagonal is kept whole). Then,
+    when the two side rotors leave [0, f_max], the collective thrust moves first, to the
+    nearest value that keeps the torques; if no thrust can, the torques shrink.
+    """
+    # the opposite rotor: b = c1 tx + c2 ty must lie in [0, fmax]
+    for row in mi:
+        if abs(row[0]) < 1e-12:
+            c1, c2 = row[1], row[2]
+            b = c1 * tx + c2 * ty
+            target = min(max(b, 0.0), fmax)
+            if target != b:
+                k = (target - b) / (c1 * c1 + c2 * c2)
+                tx, ty = tx + k * c1, ty + k * c2
+    k = 1.0
+    t_ok = thrust
+    for _ in range(12):
+        lo, hi = -math.inf, math.inf
+        for row in mi:
+            ai = row[0]
+            if abs(ai) < 1e-12:
+                continue
+            bi = k * (row[1] * tx + row[2] * ty)
+            lo = max(lo, -bi / ai)
+            hi = min(hi, (fmax - bi) / ai)
+        if lo <= hi:
+            t_ok = min(max(thrust, lo), hi)
+            break
+        k *= 0.7
+    f = [0.0, 0.0, 0.0, 0.0]
+    for row, i in zip(mi, keep):
+        f[i] = min(max(row[0] * t_ok + k * (row[1] * tx + row[2] * ty), 0.0), fmax)
+    return f

@@ -1,0 +1,250 @@
+"""Run a scenario: build the system from its SSD, run the master, write the results.
+
+Call order of a run (:func:`run_scenario`)::
+
+    load_scenario(path)                   scenario + system (SSD, parameter sets), all checked
+    prepare_fmus(...)                     cosim: build the project's FMUs that are missing/stale
+    build_master(scenario, engine)        one slave per SSD element, wired by the SSD
+    master.run(n_steps, events, observers)  Summary, Recorder, VehicleLost, Progress observe
+    write_csv / write_summary / write_plots into ``out``   (also after a failed or lost run)
+
+``engine="inprocess"`` runs every SSD component as a component object in this process
+(:class:`.slaves.InProcessSlave`; the component is the registry entry of the source's stem,
+``resources/plant.fmu`` -> ``plant``). ``engine="cosim"`` runs each as its FMU through fmpy
+(:class:`.slaves.fmu.FmuSlave`, located by :func:`.slaves.locate.locate_fmu`); the SSD's
+parameter sets and the scenario's parameters become the FMUs' start values. Both give the same
+time series. Nothing here prints: ``quadfdi run`` (:func:`command`) prints the summary.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Callable, Mapping, Sequence
+
+from .errors import InputFileError, NotAvailableError, QuadfdiError
+from .master import GAUSS_SEIDEL, JACOBI, Master, RunResult
+from .observers import (Progress, Recorder, Summary, VehicleLost, fault_intervals, fault_of,
+                        gust_intervals, write_csv, write_summary)
+from .scenario import Scenario, load_scenario
+from .system.ssd import check_connectors
+from .text import fmt
+
+__all__ = ["ENGINES", "build_master", "prepare_fmus", "run_scenario", "format_summary",
+           "check_scenarios", "create_command_parser", "create_check_parser"]
+
+ENGINES = ("inprocess", "cosim")
+EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_CRASHED = 0, 1, 2, 3
+_STATUS_EXIT = {"completed": EXIT_OK, "failed": EXIT_FAILED, "crashed": EXIT_CRASHED}
+
+
+def prepare_fmus(scenario: Scenario, fmu_dir: Path | None = None) -> list[Path]:
+    """Build the project's FMUs that the scenario's system takes from the build folder and that
+    are missing or older than the sources; returns those built."""
+    from ..fmus.build import ensure_fmus
+    from .slaves.locate import project_fmus
+
+    wanted = project_fmus(scenario.system, fmu_dir)
+    if not wanted:
+        return []
+    folder = next(iter(wanted.values())).parent
+    return ensure_fmus(folder, list(wanted))
+
+
+def build_master(scenario: Scenario, method: str = JACOBI,
+                 order: Sequence[str] | None = None, engine: str = "inprocess",
+                 fmu_dir: Path | None = None) -> Master:
+    """The master for ``scenario``: one slave per SSD element (a component object, or with
+    ``engine="cosim"`` its FMU), its parameters, the SSD's connections. The SSD's connectors must
+    agree with the component classes."""
+    from .slaves import InProcessSlave
+
+    system = scenario.system
+    for m in check_connectors(system, scenario.classes, complete=False):
+        raise InputFileError(system.file, f"Component[{m.element}].Connector[{m.connector}]",
+                             m.in_ssd, f"{m.aspect}: the component class has {m.in_class!r}")
+    if engine == "cosim":
+        from .slaves.locate import fmu_slaves
+
+        slaves = fmu_slaves(scenario, fmu_dir)
+    else:
+        # the Params with the SSD's parameter bindings and then the scenario's parameters
+        slaves = [InProcessSlave(e.name, scenario.classes[e.name], scenario.params.get(e.name))
+                  for e in system.elements]
+    try:
+        return Master(slaves, system.connections, scenario.step_size, method=method, order=order)
+    except ValueError as e:  # a bad method or order: the caller's choice, not a bug
+        raise QuadfdiError(str(e)) from None
+
+
+def run_scenario(path: str | Path, engine: str = "inprocess", out: str | Path | None = None,
+                 quiet: bool = False, *,
+                 registry: Mapping[str, type] | Callable[[str], type] | None = None,
+                 method: str = JACOBI, order: Sequence[str] | None = None,
+                 output_interval: int = 1, plots: bool = True,
+                 fmu_dir: str | Path | None = None) -> dict:
+    """Run the scenario at ``path``; return its summary (see :class:`.observers.Summary`).
+
+    With ``out`` the folder gets ``results.csv`` (outputs every ``output_interval`` steps),
+    ``summary.json`` and, with ``plots``, PNG plots. Unless ``quiet``, a progress bar is drawn
+    on a terminal. ``registry`` maps SSD source stems to component classes (tests use mocks).
+    ``wall_time`` and ``real_time_factor`` measure initialization and stepping only.
+    """
+    if engine not in ENGINES:
+        raise NotAvailableError(f"engine {engine!r} is not allowed: one of {', '.join(ENGINES)}")
+    scenario = load_scenario(path, registry)
+    fmu_dir = Path(fmu_dir) if fmu_dir is not None else None
+    if engine == "cosim":
+        prepare_fmus(scenario, fmu_dir)
+    master = build_master(scenario, method, order, engine, fmu_dir)
+
+    names = {e.name for e in scenario.system.elements}
+    traj = scenario.params.get("trajectory")
+    waypoints = _waypoints(traj)
+    final = (waypoints[-1][1:] if waypoints else None)
+    summary = Summary(fault_of(scenario.events), final)
+    observers: list = [summary]
+    recorder = None
+    if out is not None:  # without files to write, keep no recording
+        recorder = Recorder(output_interval=output_interval)
+        observers.append(recorder)
+    if "plant" in names:
+        observers.append(VehicleLost())
+    if not quiet and sys.stderr.isatty():
+        observers.append(Progress())
+    result: RunResult = master.run(scenario.n_steps, scenario.events, observers)
+
+    report = dict(summary.result)
+    report["wall_time"] = result.wall_time
+    report["real_time_factor"] = (result.stop_time - master.start_time) / result.wall_time \
+        if result.wall_time > 0 else None
+    report["scenario"] = str(path)
+    report["description"] = scenario.description
+    report["engine"] = engine
+    report["method"] = method
+    report["step_size"] = scenario.step_size
+    if out is not None:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        write_csv(recorder, out / "results.csv")
+        files = ["results.csv", "summary.json"]
+        if plots:
+            from .plots import write_plots
+
+            written = write_plots(recorder, out, waypoints=waypoints,
+                                  faults=fault_intervals(scenario.events, result.stop_time),
+                                  gusts=gust_intervals(scenario.params.get("wind"),
+                                                       scenario.events, result.stop_time),
+                                  title=scenario.description or Path(path).stem)
+            files += [p.name for p in written]
+        report["files"] = files
+        write_summary(report, out / "summary.json")
+    return report
+
+
+def _waypoints(traj_params) -> list | None:
+    if traj_params is None or not hasattr(traj_params, "n_waypoints"):
+        return None
+    from ..components.trajectory import waypoints
+
+    return waypoints(traj_params)
+
+
+def format_summary(s: dict) -> str:
+    """One paragraph: status, fault and its detection, alarms, tracking, speed."""
+    parts = [f"{Path(str(s.get('scenario', ''))).name}: {s['status']} at t = "
+             f"{s['stop_time']:.3f} s"]
+    if s.get("reason"):
+        parts[-1] += f" ({s['reason']})"
+    if s.get("error"):
+        parts[-1] += f" ({s['error']})"
+    f = s.get("fault")
+    if f:
+        d = s.get("detection")
+        parts.append(f"rotor {f['rotor']} at alpha = {f['severity']:g} from {f['onset']:g} s, "
+                     + (f"detected after {d['delay'] * 1e3:.0f} ms (rotor {d['rotor']})" if d
+                        else "not detected"))
+    else:
+        parts.append("no fault")
+    alarms = s.get("alarms") or []
+    parts.append(f"{len(alarms)} alarm interval{'s' if len(alarms) != 1 else ''}")
+    tr = s.get("tracking") or {}
+
+    def num(x, unit, spec=".3g"):
+        return fmt(x, spec, unit, missing="n/a")
+
+    parts.append(f"tracking error RMS {num(tr.get('rms'), 'm')}, max {num(tr.get('max'), 'm')}, "
+                 f"final {num(tr.get('final'), 'm')}"
+                 + (f", max after fault {num(tr.get('max_after_fault'), 'm')}"
+                    if tr.get("max_after_fault") is not None else ""))
+    rtf = s.get("real_time_factor")
+    parts.append(f"{s.get('steps', 0)} steps in {num(s.get('wall_time'), 's')} "
+                 f"({num(rtf, 'x real time', '.2f')})")
+    return "; ".join(parts) + "."
+
+
+def check_scenarios(paths: Sequence[str | Path]) -> list[tuple[Path, Scenario | None, list]]:
+    """``(path, scenario, problems)`` for each scenario file: problems are the SSD connectors
+    that disagree with the component classes (a bad file raises InputFileError)."""
+    out = []
+    for path in paths:
+        scenario = load_scenario(path)
+        out.append((Path(path), scenario, check_connectors(scenario.system, scenario.classes)))
+    return out
+
+
+# --- command line -----------------------------------------------------------------------------
+def create_command_parser(parser) -> None:
+    """``quadfdi run SCENARIO ...``: the options map onto :func:`run_scenario`."""
+    parser.add_argument("scenario", type=Path, help="scenario file (.json, .yaml, .yml)")
+    parser.add_argument("--engine", choices=ENGINES, default="cosim",
+                        help="cosim (default): the FMUs through fmpy, built when missing or "
+                        "stale; inprocess: the component objects in this process")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="results folder (default: results/<scenario stem>)")
+    parser.add_argument("--quiet", action="store_true", help="do not print the summary")
+    parser.add_argument("--method", choices=(JACOBI, GAUSS_SEIDEL), default=JACOBI,
+                        help="master algorithm (default: %(default)s)")
+    parser.add_argument("--order", default=None, metavar="A,B,...",
+                        help="gauss-seidel: the components in stepping order, comma-separated "
+                        "(default: the SSD's order)")
+    parser.add_argument("--output-interval", type=int, default=1, metavar="N",
+                        help="record every N-th step in results.csv and the plots (default: 1)")
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.add_argument("--fmu-dir", type=Path, default=None,
+                        help="folder of the project's FMUs (default: build/fmus of the "
+                        "checkout, or $QUADFDI_FMU_DIR)")
+    parser.set_defaults(command=command)
+
+
+def command(args) -> int:
+    """0 completed, 1 failed, 3 crashed (a bad input raises: exit 2)."""
+    out = args.out if args.out is not None else Path("results") / args.scenario.stem
+    if args.output_interval < 1:
+        raise QuadfdiError(f"--output-interval = {args.output_interval} is not allowed: an "
+                           "integer >= 1")
+    summary = run_scenario(args.scenario, engine=args.engine, out=out, quiet=args.quiet,
+                           method=args.method, output_interval=args.output_interval,
+                           plots=not args.no_plots, fmu_dir=args.fmu_dir,
+                           order=args.order.split(",") if args.order else None)
+    if not args.quiet:
+        print(format_summary(summary))
+    return _STATUS_EXIT.get(summary["status"], EXIT_FAILED)
+
+
+def create_check_parser(parser) -> None:
+    """``quadfdi check SCENARIO...``."""
+    parser.add_argument("scenario", type=Path, nargs="+", help="scenario files")
+    parser.set_defaults(command=check_command)
+
+
+def check_command(args) -> int:
+    """0 every file checks out, 2 a connector disagrees (a bad file raises: exit 2)."""
+    status = EXIT_OK
+    for path, scenario, problems in check_scenarios(args.scenario):
+        for m in problems:
+            print(f"{scenario.system.file}: {m}", file=sys.stderr)
+            status = EXIT_INPUT
+        if not problems:
+            print(f"{path}: ok ({scenario.n_steps} steps of {scenario.step_size:g} s, "
+                  f"{len(scenario.events)} events, system {scenario.system.file})")
+    return status
