@@ -28,9 +28,9 @@ from collections import defaultdict
 from pathlib import Path
 
 from quadfdi.fmus.build import build_fmus
-from quadfdi.orchestrator.run import run_scenario
 from quadfdi.orchestrator.errors import SlaveError
 from quadfdi.orchestrator.libcosim_reference import LibcosimRun, assemble_system
+from quadfdi.orchestrator.run import run_scenario
 from quadfdi.orchestrator.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]

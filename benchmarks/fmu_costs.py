@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/fmu_costs.py [FMU_DIR]
 
-For every FMU (default: build/fmus, built when missing): the file size; the time to load,
+For every FMU (default: build/fmus, built when missing or stale): the file size; the time to load,
 instantiate and initialize it (fmpy, through the master's FmuSlave); and per 1 ms step the cost of
 set inputs + fmi2DoStep + get outputs, next to the same component stepped in-process, with the
 ratio. The plant is fed hover thrust so it stays in the air.
@@ -12,10 +12,9 @@ import time
 from pathlib import Path
 
 from quadfdi.components import component_class
-from quadfdi.fmus.build import FMU_NAMES, build_fmus
-from quadfdi.orchestrator.cosim import BUILD_DIR
-from quadfdi.orchestrator.slaves.fmu import FmuSlave
+from quadfdi.fmus.build import FMU_NAMES, default_fmu_dir, ensure_fmus
 from quadfdi.orchestrator.slaves import InProcessSlave
+from quadfdi.orchestrator.slaves.fmu import FmuSlave
 
 N = 3000
 DT = 1e-3
@@ -36,9 +35,8 @@ def drive(slave, inputs):
 
 
 def main(argv):
-    folder = Path(argv[1]) if len(argv) > 1 else BUILD_DIR
-    if not all((folder / f"{n}.fmu").is_file() for n in FMU_NAMES):
-        build_fmus(folder)
+    folder = Path(argv[1]) if len(argv) > 1 else default_fmu_dir()
+    ensure_fmus(folder)
     print(f"{'FMU':<11} {'size KiB':>8} {'instantiate ms':>14} {'FMU step us':>11} "
           f"{'in-process us':>13} {'ratio':>6}")
     for name in FMU_NAMES:

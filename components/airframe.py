@@ -22,13 +22,24 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from .interface import Var, vector
 from .params import param
 
-__all__ = ["PlantParams", "ModelParams", "HUMMINGBIRD", "STATE_NAMES", "model_of"]
+__all__ = ["PlantParams", "ModelParams", "HUMMINGBIRD", "STATE_NAMES", "state_vars", "model_of"]
 
 #: the 12 states of eq. (31), in order
 STATE_NAMES = ("phi", "theta", "psi", "x", "y", "z",
                "phi_dot", "theta_dot", "psi_dot", "x_dot", "y_dot", "z_dot")
+
+
+def state_vars(kind: str = "") -> tuple[Var, ...]:
+    """The 12 variables of the state of eq. (31) as the FMI names ``eta[1..3]``, ``pos[1..3]``,
+    ``eta_dot[1..3]``, ``vel[1..3]``; ``kind`` ("measured", ...) starts each description."""
+    k = f"{kind} " if kind else ""
+    return (vector("eta", 3, "rad", k + "Euler angle {i} (phi, theta, psi)")
+            + vector("pos", 3, "m", k + "position, NED component {i}")
+            + vector("eta_dot", 3, "rad/s", k + "Euler rate {i}")
+            + vector("vel", 3, "m/s", k + "velocity, NED component {i}"))
 
 
 @dataclass(frozen=True)
@@ -116,6 +127,11 @@ class ModelParams:
     drag_p: float = param(HUMMINGBIRD.drag_p, "N.m.s/rad", "rotational damping about body x", 0.0)
     drag_q: float = param(HUMMINGBIRD.drag_q, "N.m.s/rad", "rotational damping about body y", 0.0)
     drag_r: float = param(HUMMINGBIRD.drag_r, "N.m.s/rad", "rotational damping, yaw", 0.0)
+
+    @property
+    def inertia(self) -> tuple[float, float, float]:
+        """Total diagonal inertia J, kg m^2."""
+        return (self.J_x, self.J_y, self.J_z)
 
 
 def model_of(p: PlantParams) -> dict:

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .airframe import ModelParams
+from .airframe import ModelParams, state_vars
 from .allocation import allocate3, allocate4, inverse_mixers
 from .errors import ParameterError
 from .interface import Component, Var, layout, vector
@@ -72,10 +72,7 @@ class ControllerParams(ModelParams):
 
 DEFAULT_CONTROLLER = ControllerParams()
 
-_IN = (vector("eta", 3, "rad", "measured Euler angle {i} (phi, theta, psi)")
-       + vector("pos", 3, "m", "measured position, NED component {i}")
-       + vector("eta_dot", 3, "rad/s", "measured Euler rate {i}")
-       + vector("vel", 3, "m/s", "measured velocity, NED component {i}")
+_IN = (state_vars("measured")
        + vector("pos_ref", 3, "m", "reference position, NED component {i}")
        + vector("vel_ref", 3, "m/s", "reference velocity, NED component {i}")
        + vector("acc_ref", 3, "m/s2", "reference acceleration, NED component {i}")

@@ -27,14 +27,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from typing import NamedTuple
-
-from .airframe import HUMMINGBIRD, ModelParams
+from .airframe import HUMMINGBIRD, ModelParams, state_vars
 from .decision import Window, decide
 from .errors import ParameterError, StepError
 from .interface import Component, Var, layout, vector
 from .params import param
-from .rigidbody import PITCH_SIGN, ROLL_SIGN, YAW_SIGN, body_z_axis
+from .rigidbody import (PITCH_SIGN, ROLL_SIGN, YAW_SIGN, BodyConstants, body_constants,
+                        body_z_axis)
 
 try:
     from . import detector_gains as _gains
@@ -44,7 +43,7 @@ except ImportError:  # the gains module is being generated (``quadfdi design``)
     _POLES = (0.0,) * 12
 
 __all__ = ["DetectorParams", "FaultDetector", "DEFAULT_DETECTOR", "MONITORED", "decide",
-           "ObserverConstants", "observer_constants", "measured_terms", "rates",
+           "measured_terms", "rates",
            "model_derivative", "IN", "OUT"]
 
 #: phi, theta, x, y, z (Table 2; the yaw residue is excluded, paper §5.1)
@@ -93,10 +92,7 @@ class DetectorParams(ModelParams):
 
 DEFAULT_DETECTOR = DetectorParams()
 
-_IN = (vector("eta", 3, "rad", "measured Euler angle {i}")
-       + vector("pos", 3, "m", "measured position, NED component {i}")
-       + vector("eta_dot", 3, "rad/s", "measured Euler rate {i}")
-       + vector("vel", 3, "m/s", "measured velocity, NED component {i}")
+_IN = (state_vars("measured")
        + vector("thrust_cmd", 4, "N", "thrust command of rotor {i}"))
 _OUT = (vector("residual", 12, "", "residue r_{i} = x_{i} - x_hat_{i} of observer 1 (eq. 34)")
         + vector("bound_upper", 12, "", "adaptive upper bound of residue {i} (eq. 38; 0 if unmonitored)")
@@ -113,33 +109,6 @@ IN, OUT = layout(_IN), layout(_OUT)
 _NX = 12  # the measured state: the first 12 inputs
 
 
-class ObserverConstants(NamedTuple):
-    """What the observers' model needs of :class:`DetectorParams`."""
-
-    inv_m: float        # 1/kg
-    jx: float           # kg m^2
-    jy: float
-    jz: float
-    l_w: float          # m
-    l_l: float          # m
-    mu: float           # m
-    drag_x: float       # N s/m
-    drag_y: float
-    drag_z: float
-    drag_p: float       # N m s/rad
-    drag_q: float
-    drag_r: float
-    g: float            # m/s^2
-    ip_kf: float        # I_p / sqrt(k_f): spin momentum per sqrt(N)
-
-
-def observer_constants(p: ModelParams) -> ObserverConstants:
-    """The observers' constants for the model values ``p``."""
-    return ObserverConstants(1.0 / p.mass, p.J_x, p.J_y, p.J_z, p.l_w, p.l_l, p.mu, p.drag_x,
-                             p.drag_y, p.drag_z, p.drag_p, p.drag_q, p.drag_r, p.g,
-                             p.I_rotor / math.sqrt(p.k_f))
-
-
 def measured_terms(x) -> tuple:
     """The trigonometry of B(x) at the measured state ``x`` (eq. 32): (sin phi, cos phi,
     cos theta, tan theta, body z axis in NED)."""
@@ -150,7 +119,7 @@ def measured_terms(x) -> tuple:
     return (sp, cp, ct, tt, zx, zy, zz)
 
 
-def spin_momentum(f, c: ObserverConstants) -> float:
+def spin_momentum(f, c: BodyConstants) -> float:
     """The rotors' net spin momentum about body z, kg m^2/s, for rotor thrusts ``f`` (N)."""
     h = 0.0
     for i in range(4):
@@ -158,7 +127,7 @@ def spin_momentum(f, c: ObserverConstants) -> float:
     return h
 
 
-def rates(xh, bx, w, h_rot: float, c: ObserverConstants) -> list:
+def rates(xh, bx, w, h_rot: float, c: BodyConstants) -> list:
     """Rows 7..12 of A x_hat + h(x_hat) + B(x) Lambda w (eqs. 32, 33, 40) for rotor forces
     ``w`` (N); ``bx`` is :func:`measured_terms` of the measured state, ``h_rot`` the rotors'
     spin momentum."""
@@ -193,7 +162,7 @@ def rates(xh, bx, w, h_rot: float, c: ObserverConstants) -> list:
             c.g - c.drag_z * xh[11] * inv_m - thrust * zz]
 
 
-def model_derivative(xh, x, f, alpha_hat, c: ObserverConstants) -> list:
+def model_derivative(xh, x, f, alpha_hat, c: BodyConstants) -> list:
     """A x_hat + h(x_hat) + B(x) Lambda (I - alpha_hat) F without the L term (eqs. 33, 40):
     the observers' model at estimate ``xh`` and measurement ``x`` for model thrusts ``f``."""
     w = [(1.0 - a) * fi for a, fi in zip(alpha_hat, f)]
@@ -221,7 +190,7 @@ class FaultDetector(Component):
         p = self.params
         if not any(v for row in p.L for v in row):
             raise ParameterError("L", "all zero", "the gain from `quadfdi design`", self.NAME)
-        self.c = observer_constants(p)
+        self.c = body_constants(p)
         self._Ls = _sparse(p.L)
         # only the rate rows of Xi x_bar enter eq. (42): B(x) Lambda has no angle/position rows
         self._Xis = tuple(e for e in _sparse(p.Xi) if e[0] >= 6)

@@ -17,12 +17,12 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from .airframe import HUMMINGBIRD, PlantParams
+from .airframe import HUMMINGBIRD, PlantParams, state_vars
 from .errors import ParameterError
 from .interface import Component, layout, vector
-from .rigidbody import YAW_SIGN, body_rates
+from .rigidbody import YAW_SIGN, BodyConstants, body_constants, body_rates
 
-__all__ = ["Plant", "PlantConstants", "constants", "derivative", "advance", "outputs", "IN",
+__all__ = ["Plant", "PlantConstants", "MotorConstants", "constants", "derivative", "advance", "outputs", "IN",
            "OUT"]
 
 _IN = (vector("thrust_cmd", 4, "N", "commanded thrust of rotor {i}", start=0.0)
@@ -30,10 +30,7 @@ _IN = (vector("thrust_cmd", 4, "N", "commanded thrust of rotor {i}", start=0.0)
                 lo=0.0, hi=1.0)
        + vector("wind_force", 3, "N", "wind force, NED component {i}")
        + vector("wind_moment", 3, "N.m", "wind moment, body component {i}"))
-_OUT = (vector("eta", 3, "rad", "Euler angle {i} (phi, theta, psi)")
-        + vector("pos", 3, "m", "position, NED component {i}")
-        + vector("eta_dot", 3, "rad/s", "Euler rate {i}")
-        + vector("vel", 3, "m/s", "velocity, NED component {i}")
+_OUT = (state_vars()
         + vector("thrust", 4, "N", "actual thrust of rotor {i}")
         + vector("rotor_speed", 4, "rad/s", "speed of rotor {i}")
         + vector("omega", 3, "rad/s", "body angular velocity {i} (p, q, r)"))
@@ -41,42 +38,32 @@ _OUT = (vector("eta", 3, "rad", "Euler angle {i} (phi, theta, psi)")
 IN, OUT = layout(_IN), layout(_OUT)
 
 
-class PlantConstants(NamedTuple):
-    """What :func:`derivative` and :func:`advance` need of :class:`.airframe.PlantParams`."""
+class MotorConstants(NamedTuple):
+    """The rotors' limits, lag and the integration: what :func:`advance` needs besides the
+    body's constants."""
 
-    inv_m: float        # 1/kg
-    jx: float           # kg m^2, total inertia
-    jy: float
-    jz: float
-    l_w: float          # m
-    l_l: float          # m
-    mu: float           # m
-    drag_x: float       # N s/m
-    drag_y: float
-    drag_z: float
-    drag_p: float       # N m s/rad
-    drag_q: float
-    drag_r: float
-    g: float            # m/s^2
     f_max: float        # N
     tau_up: float       # s
     tau_down: float     # s
     lag: bool           # any motor lag
-    ip_kf: float        # I_p / sqrt(k_f): spin momentum per sqrt(N)
     k_f: float          # N/(rad/s)^2
     n_substeps: int
 
 
+class PlantConstants(NamedTuple):
+    """The plant's constants: the rigid body's and the motors'."""
+
+    body: BodyConstants
+    motors: MotorConstants
+
+
 def constants(p: PlantParams) -> PlantConstants:
     """The plant's constants for parameters ``p``."""
-    jx, jy, jz = p.inertia
-    return PlantConstants(1.0 / p.mass, jx, jy, jz, p.l_w, p.l_l, p.mu, p.drag_x, p.drag_y,
-                          p.drag_z, p.drag_p, p.drag_q, p.drag_r, p.g, p.f_max, p.tau_up,
-                          p.tau_down, p.tau_up > 0.0 or p.tau_down > 0.0,
-                          p.I_rotor / math.sqrt(p.k_f), p.k_f, p.n_substeps)
+    return PlantConstants(body_constants(p), MotorConstants(
+        p.f_max, p.tau_up, p.tau_down, p.tau_up > 0.0 or p.tau_down > 0.0, p.k_f, p.n_substeps))
 
 
-def derivative(s, fe, h_rotor: float, wf, wm, c: PlantConstants) -> list:
+def derivative(s, fe, h_rotor: float, wf, wm, c: BodyConstants) -> list:
     """d/dt of the 12 states ``s`` of eq. (31) for delivered thrusts ``fe`` (N), the rotors'
     net spin momentum ``h_rotor`` (kg m^2/s), the wind force ``wf`` (N, NED) and moment ``wm``
     (N m, body).
@@ -128,25 +115,26 @@ def _stage(f0, fcmd, kexp, eff, ip_kf: float):
     return fe, h
 
 
-def advance(s: list, f: list, u, dt: float, c: PlantConstants) -> tuple[list, list]:
+def advance(s: list, f: list, u, dt: float, pc: PlantConstants) -> tuple[list, list]:
     """One step of ``dt`` from state ``s`` and motor thrusts ``f`` with the inputs ``u`` held:
     RK4 on eq. (31), the motors' first-order lag solved exactly at each stage time (the command
     is held over the step, so the thrust approaches it monotonically). Returns the new
     ``(s, f)``; commands are clipped to [0, f_max] and alpha to [0, 1] (a damaged rotor delivers
     (1 - alpha) of its thrust, reaction torque and spin momentum)."""
-    fmax = c.f_max
+    c, m = pc
+    fmax = m.f_max
     fcmd = [min(max(v, 0.0), fmax) for v in u[IN.thrust_cmd:IN.thrust_cmd + 4]]
     eff = [1.0 - min(max(a, 0.0), 1.0) for a in u[IN.alpha:IN.alpha + 4]]
     wf = u[IN.wind_force:IN.wind_force + 3]
     wm = u[IN.wind_moment:IN.wind_moment + 3]
-    lag = c.lag
+    lag = m.lag
     if not lag:
         f = fcmd
-    h = dt / c.n_substeps
+    h = dt / m.n_substeps
     hh, h6 = 0.5 * h, h / 6.0
     ip_kf = c.ip_kf
-    for _ in range(c.n_substeps):
-        taus = [(c.tau_up if v > fi else c.tau_down) if lag else 0.0 for v, fi in zip(fcmd, f)]
+    for _ in range(m.n_substeps):
+        taus = [(m.tau_up if v > fi else m.tau_down) if lag else 0.0 for v, fi in zip(fcmd, f)]
         k_half = [math.exp(-hh / tau) if tau > 0.0 else 0.0 for tau in taus]
         k_full = [k * k for k in k_half]
         fe0, h0 = _stage(f, fcmd, (1.0, 1.0, 1.0, 1.0), eff, ip_kf)
@@ -161,12 +149,12 @@ def advance(s: list, f: list, u, dt: float, c: PlantConstants) -> tuple[list, li
     return s, [min(max(fi, 0.0), fmax) for fi in f]
 
 
-def outputs(s, f, u, c: PlantConstants) -> list:
+def outputs(s, f, u, pc: PlantConstants) -> list:
     """The outputs for state ``s``, motor thrusts ``f`` and inputs ``u`` (in ``OUTPUTS`` order):
     the measured state (C = I, eq. 32), delivered thrusts, rotor speeds, body rates."""
     alpha = [min(max(a, 0.0), 1.0) for a in u[IN.alpha:IN.alpha + 4]]
     thrust = [(1.0 - a) * fi for a, fi in zip(alpha, f)]
-    speed = [math.sqrt(max(fi, 0.0) / c.k_f) for fi in f]
+    speed = [math.sqrt(max(fi, 0.0) / pc.motors.k_f) for fi in f]
     omega = body_rates(s[0], s[1], s[6], s[7], s[8])
     return [*s, *thrust, *speed, *omega]
 

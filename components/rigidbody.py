@@ -10,8 +10,11 @@ Rotor layout, read off eq. (4) (tau_eta): rotor 1 front-right, 2 front-left, 3 r
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 __all__ = [
+    "BodyConstants",
+    "body_constants",
     "YAW_SIGN",
     "ROLL_SIGN",
     "PITCH_SIGN",
@@ -22,6 +25,37 @@ __all__ = [
     "body_z_axis",
     "mixer",
 ]
+
+class BodyConstants(NamedTuple):
+    """The rigid body's constants as the dynamics use them (the plant's true ones, or the
+    model the detector assumes): :func:`body_constants`."""
+
+    inv_m: float        # 1/kg
+    jx: float           # kg m^2, total inertia
+    jy: float
+    jz: float
+    l_w: float          # m
+    l_l: float          # m
+    mu: float           # m
+    drag_x: float       # N s/m
+    drag_y: float
+    drag_z: float
+    drag_p: float       # N m s/rad
+    drag_q: float
+    drag_r: float
+    g: float            # m/s^2
+    ip_kf: float        # I_p / sqrt(k_f): a rotor's spin momentum per sqrt(N) of thrust
+
+
+def body_constants(p) -> BodyConstants:
+    """:class:`BodyConstants` of an airframe description ``p`` (``PlantParams`` or
+    ``ModelParams``: anything with ``mass``, ``inertia``, ``l_w``, ``l_l``, ``mu``, the six
+    drag coefficients, ``g``, ``I_rotor`` and ``k_f``)."""
+    jx, jy, jz = p.inertia
+    return BodyConstants(1.0 / p.mass, jx, jy, jz, p.l_w, p.l_l, p.mu, p.drag_x, p.drag_y,
+                         p.drag_z, p.drag_p, p.drag_q, p.drag_r, p.g,
+                         p.I_rotor / math.sqrt(p.k_f))
+
 
 #: sign of each rotor's yaw reaction torque, eq. (4): tau_psi = (-f1 + f2 - f3 + f4) mu
 YAW_SIGN = (-1.0, 1.0, -1.0, 1.0)

@@ -21,6 +21,7 @@ from pathlib import Path
 
 from ..components import detector as _detector
 from ..components.params import with_values
+from ..components.rigidbody import body_constants
 from .paths import SYSTEM_DIR
 from .system.parameter_sets import write_parameter_set
 
@@ -37,7 +38,7 @@ def linearize_hover(params=None, eps: float = 1e-6):
     import numpy as np
 
     p = params or _detector.DEFAULT_DETECTOR
-    c = _detector.observer_constants(p)
+    c = body_constants(p)
     x0 = [0.0] * 12
     hover = [p.mass * p.g / 4.0] * 4
     a = np.zeros((12, 12))

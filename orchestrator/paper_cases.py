@@ -32,7 +32,7 @@ CASES = (
 
 def predicted_spin_rate(plant_params=None) -> float:
     """Steady yaw rate after a total loss, rad/s: the two loaded rotors carry m g and their
-    reaction torque mu m g is balanced by the yaw damping (airframe.md)."""
+    reaction torque mu m g is balanced by the yaw damping (:mod:`..components.airframe`)."""
     from ..components.airframe import HUMMINGBIRD
 
     p = plant_params or HUMMINGBIRD

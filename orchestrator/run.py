@@ -25,6 +25,7 @@ from .errors import InputFileError, NotAvailableError, QuadfdiError
 from .master import GAUSS_SEIDEL, JACOBI, Master, RunResult
 from .observers import (Progress, Recorder, Summary, VehicleLost, fault_intervals, fault_of,
                         gust_intervals, write_csv, write_summary)
+from .paths import SCENARIO_DIR, resolve, shipped
 from .scenario import Scenario, load_scenario
 from .system.ssd import check_connectors
 from .text import fmt
@@ -195,7 +196,9 @@ def check_scenarios(paths: Sequence[str | Path]) -> list[tuple[Path, Scenario | 
 # --- command line -----------------------------------------------------------------------------
 def create_command_parser(parser) -> None:
     """``quadfdi run SCENARIO ...``: the options map onto :func:`run_scenario`."""
-    parser.add_argument("scenario", type=Path, help="scenario file (.json, .yaml, .yml)")
+    parser.add_argument("scenario", type=Path,
+                        help="scenario file (.json, .yaml, .yml), or the name of a shipped one: "
+                        + ", ".join(shipped(SCENARIO_DIR)))
     parser.add_argument("--engine", choices=ENGINES, default="cosim",
                         help="cosim (default): the FMUs through fmpy, built when missing or "
                         "stale; inprocess: the component objects in this process")
@@ -218,6 +221,7 @@ def create_command_parser(parser) -> None:
 
 def command(args) -> int:
     """0 completed, 1 failed, 3 crashed (a bad input raises: exit 2)."""
+    args.scenario = resolve(args.scenario, SCENARIO_DIR)
     out = args.out if args.out is not None else Path("results") / args.scenario.stem
     if args.output_interval < 1:
         raise QuadfdiError(f"--output-interval = {args.output_interval} is not allowed: an "
@@ -233,14 +237,16 @@ def command(args) -> int:
 
 def create_check_parser(parser) -> None:
     """``quadfdi check SCENARIO...``."""
-    parser.add_argument("scenario", type=Path, nargs="+", help="scenario files")
+    parser.add_argument("scenario", type=Path, nargs="+",
+                        help="scenario files, or names of shipped ones")
     parser.set_defaults(command=check_command)
 
 
 def check_command(args) -> int:
     """0 every file checks out, 2 a connector disagrees (a bad file raises: exit 2)."""
     status = EXIT_OK
-    for path, scenario, problems in check_scenarios(args.scenario):
+    paths = [resolve(p, SCENARIO_DIR) for p in args.scenario]
+    for path, scenario, problems in check_scenarios(paths):
         for m in problems:
             print(f"{scenario.system.file}: {m}", file=sys.stderr)
             status = EXIT_INPUT

@@ -136,7 +136,7 @@ def read_mapping(path: str | Path, kind: str = "scenario file") -> dict:
         if size > MAX_FILE_BYTES:
             raise InputFileError(file, "(file)", f"{size} bytes",
                                  f"a {kind} of at most {MAX_FILE_BYTES} bytes")
-        text = file.read_bytes().decode("utf-8")
+        text = file.read_bytes().decode("utf-8-sig")  # a byte-order mark is allowed
     except FileNotFoundError:
         raise InputFileError(file, "(file)", str(file), f"an existing {kind}") from None
     except IsADirectoryError:

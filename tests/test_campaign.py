@@ -398,6 +398,7 @@ def dask_cluster(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.integration
 def test_dask_cluster_gives_the_same_table(tmp_path, local_runs, dask_cluster):
     _, one, _ = local_runs
     res = run_campaign(_spec(tmp_path), tmp_path / "out", scheduler=dask_cluster, quiet=True)

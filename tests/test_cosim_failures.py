@@ -9,6 +9,8 @@ from quadfdi.orchestrator.cli import main
 from quadfdi.orchestrator.run import build_master
 from quadfdi.orchestrator.scenario import load_scenario
 
+pytestmark = [pytest.mark.integration]
+
 # alpha[2] driven past its range [0, 1] by a bias at 0.05 s (an override would be refused when
 # the scenario is read; a bias adds to whatever the input has): the plant refuses the step
 SCENARIO = {

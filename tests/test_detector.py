@@ -5,11 +5,10 @@ import pytest
 from quadfdi.components import detector_gains
 from quadfdi.components.controller import Controller
 from quadfdi.components.detector import (DEFAULT_DETECTOR, FaultDetector, decide,
-                                         measured_terms, model_derivative, observer_constants,
-                                         rates)
+                                         measured_terms, model_derivative, rates)
 from quadfdi.components.plant import Plant
-from quadfdi.components.rigidbody import (PITCH_SIGN, ROLL_SIGN, YAW_SIGN, body_rates,
-                                          body_z_axis, gyro, h_times, hdot_omega)
+from quadfdi.components.rigidbody import (PITCH_SIGN, ROLL_SIGN, YAW_SIGN, body_constants,
+                                          body_rates, body_z_axis, gyro, h_times, hdot_omega)
 from quadfdi.orchestrator.design import DEFAULT_POLES, design_gains
 
 OUT = FaultDetector.output_index()
@@ -162,7 +161,7 @@ def test_the_observer_model_matches_the_shared_helpers():
     column with rigidbody's helpers."""
     import random
 
-    c = observer_constants(DEFAULT_DETECTOR)
+    c = body_constants(DEFAULT_DETECTOR)
     rng = random.Random(5)
     for _ in range(50):
         x = [rng.uniform(-0.7, 0.7) for _ in range(3)] + [rng.uniform(-3, 3) for _ in range(9)]

@@ -9,7 +9,7 @@ import pytest
 from quadfdi.orchestrator.paper_cases import CASES, SCENARIOS
 from quadfdi.orchestrator.run import run_scenario
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.integration]
 
 
 def _both(args):

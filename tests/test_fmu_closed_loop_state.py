@@ -8,7 +8,7 @@ from quadfdi.orchestrator.slaves.fmu import FmuSlave
 from quadfdi.orchestrator.scenario import DEFAULT_SYSTEM
 from quadfdi.orchestrator.system.ssd import load_ssd
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.integration]
 DT = 1e-3
 
 

@@ -20,6 +20,8 @@ import pytest
 import fmu_cases
 from quadfdi.fmus.build import FMU_NAMES
 
+pytestmark = [pytest.mark.slow, pytest.mark.integration, pytest.mark.network]
+
 HERE = Path(__file__).resolve().parent
 
 
@@ -30,7 +32,6 @@ def _clean_env() -> dict:
     return env
 
 
-@pytest.mark.slow
 def test_fmus_run_in_a_fresh_environment_that_never_imported_the_project(fmus, tmp_path):
     work = tmp_path / "elsewhere"
     (work / "fmus").mkdir(parents=True)

@@ -24,6 +24,8 @@ from quadfdi.components.params import param_meta, param_values
 from quadfdi.fmus.build import FMU_NAMES, BuildError, build_fmus, validate_fmus
 from quadfdi.components.units import UnitError, base_units
 
+pytestmark = [pytest.mark.integration]
+
 HERE = Path(__file__).resolve().parent
 ERROR = 3
 

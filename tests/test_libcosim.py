@@ -31,6 +31,8 @@ from quadfdi.orchestrator.libcosim_reference import (NS, assemble_system, libcos
 from quadfdi.orchestrator.run import run_scenario
 from quadfdi.orchestrator.scenario import DEFAULT_SYSTEM, load_scenario
 
+pytestmark = [pytest.mark.integration]
+
 SCENARIOS = DEFAULT_SYSTEM / "scenarios"
 TOL = 1e-9
 EVENT_INPUTS = ("plant.alpha[2]", "plant.alpha[3]", "plant.wind_force[1]")

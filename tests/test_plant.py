@@ -176,7 +176,7 @@ def test_inlined_derivative_matches_the_shared_helpers():
     """The hot-loop derivative equals the one built from rigidbody's helpers."""
     import random
     rng = random.Random(3)
-    c = constants(HUMMINGBIRD)
+    c = constants(HUMMINGBIRD).body
     for _ in range(50):
         s = ([rng.uniform(-0.8, 0.8) for _ in range(3)] + [rng.uniform(-5, 5) for _ in range(3)]
              + [rng.uniform(-6, 6) for _ in range(6)])

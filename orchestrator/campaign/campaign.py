@@ -34,6 +34,7 @@ from typing import Callable
 
 from ..errors import QuadfdiError
 from ..observers.progress import ProgressBar, hms
+from ..paths import SWEEP_DIR, resolve, shipped
 from .progress_log import ProgressLog, read_progress
 from .runners import MAX_ATTEMPTS, run_dask, run_local
 from .spec import Spec, load_spec
@@ -203,7 +204,8 @@ def _prebuild_fmus(spec: Spec) -> None:
 # --- command line -----------------------------------------------------------------------------
 def create_command_parser(parser) -> None:
     """``quadfdi sweep SPEC ...``: the options map onto :func:`run_campaign`."""
-    parser.add_argument("spec", type=Path, help="sweep spec (.json, .yaml, .yml; see ssp/sweeps/)")
+    parser.add_argument("spec", type=Path, help="sweep spec (.json, .yaml, .yml), or the name of "
+                        "a shipped one: " + ", ".join(shipped(SWEEP_DIR)))
     parser.add_argument("--out", type=Path, default=None,
                         help="campaign folder (default: results/<spec stem>)")
     parser.add_argument("--workers", type=int, default=None, metavar="N",
@@ -225,6 +227,7 @@ def command(args) -> int:
     if args.scheduler is not None and "://" not in args.scheduler:
         raise QuadfdiError(f"--scheduler = {args.scheduler!r} is not allowed: an address like "
                            "tcp://HOST:PORT")
+    args.spec = resolve(args.spec, SWEEP_DIR)
     try:
         result = run_campaign(args.spec, args.out, workers=args.workers,
                               scheduler=args.scheduler, engine=args.engine, quiet=args.quiet)

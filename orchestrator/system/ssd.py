@@ -31,7 +31,7 @@ from lxml import etree
 from ..errors import InputFileError
 from .archive import open_ssp
 from .ssv import PARAMETER_SET_TYPE, ParameterSet, load_ssv, parse_parameter_set
-from .xmlread import OSP, SSC, SSD, parse_units, parse_xml, where
+from .xmlread import OSP, SSC, SSD, parse_units, read_xml, where
 
 __all__ = [
     "SSD_FILE",
@@ -224,11 +224,7 @@ def _load(found: Path, file: Any, folder: Path, archive: Path | None) -> SystemS
     """Parse the SSD at ``folder`` (``found`` itself when it is an .ssd); ``file`` names it in
     messages."""
     ssd = found if archive is None else folder / SSD_FILE
-    try:
-        data = ssd.read_bytes()
-    except OSError as e:
-        raise InputFileError(file, "(file)", str(ssd), f"a readable {SSD_FILE} ({e})") from None
-    root = parse_xml(file, data)
+    root = read_xml(file, ssd, "a system structure")
     if root.tag != _SSD + "SystemStructureDescription":
         raise InputFileError(file, "root element", etree.QName(root).text,
                              "ssd:SystemStructureDescription of SSP 1.0")

@@ -28,7 +28,7 @@ from lxml import etree
 from ...components.params import (ParameterError, check_ranges, names_text, param_meta,
                                   param_values, with_values)
 from ..errors import InputFileError
-from .xmlread import SSC_NS, SSV, SSV_NS, parse_units, parse_xml, where
+from .xmlread import SSC_NS, SSV, SSV_NS, parse_units, read_xml, where
 
 __all__ = [
     "SSV_NS",
@@ -85,14 +85,7 @@ def load_ssv(path: str | Path, label: str | None = None) -> ParameterSet:
     """Parse the .ssv file at ``path``; ``label`` is the name used in messages (default: the
     path)."""
     file = label or str(path)
-    try:
-        data = Path(path).read_bytes()
-    except FileNotFoundError:
-        raise InputFileError(file, "(file)", str(path), "an existing .ssv file") from None
-    except OSError as e:
-        raise InputFileError(file, "(file)", str(path), f"a readable .ssv file ({e})") from None
-    root = parse_xml(file, data, "a parameter set")
-    return parse_parameter_set(file, root)
+    return parse_parameter_set(file, read_xml(file, path, "a parameter set"))
 
 
 def parse_parameter_set(file: Any, root: etree._Element,

@@ -8,14 +8,39 @@ from lxml import etree
 
 from ..errors import InputFileError
 
-__all__ = ["SSD", "SSC", "SSV", "OSP", "SSD_NS", "SSC_NS", "SSV_NS", "OSP_NS", "parse_xml",
-           "where", "parse_units"]
+__all__ = ["SSD", "SSC", "SSV", "OSP", "SSD_NS", "SSC_NS", "SSV_NS", "OSP_NS", "MAX_XML_BYTES",
+           "read_xml", "parse_xml", "where", "parse_units"]
+
+#: largest .ssd or .ssv file read, bytes
+MAX_XML_BYTES = 64 * 2**20
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV_NS = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 OSP_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 SSD, SSC, SSV, OSP = (f"{{{ns}}}" for ns in (SSD_NS, SSC_NS, SSV_NS, OSP_NS))
+
+
+def read_xml(file: Any, path, document: str) -> etree._Element:
+    """The root of the XML file at ``path`` (:func:`parse_xml`), refused with an
+    InputFileError naming ``file`` when it is missing, unreadable or over
+    :data:`MAX_XML_BYTES`."""
+    from pathlib import Path
+
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+        if size > MAX_XML_BYTES:
+            raise InputFileError(file, "(file)", f"{size} bytes",
+                                 f"{document} of at most {MAX_XML_BYTES} bytes")
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise InputFileError(file, "(file)", str(path), f"an existing file ({document})") \
+            from None
+    except OSError as e:
+        raise InputFileError(file, "(file)", str(path), f"a readable file ({document}: {e})") \
+            from None
+    return parse_xml(file, data, document)
 
 
 def parse_xml(file: Any, data: bytes, document: str = "a system structure") -> etree._Element:
