@@ -19,11 +19,13 @@ from .errors import InputError, ParameterError, QuadfdiError
 __all__ = ["REGISTRY", "component_class", "component_names", "parameter_set_file",
            "QuadfdiError", "ParameterError", "InputError"]
 
-# name -> (module inside this package, class name, parameter set file in ssp/)
+# name -> (module inside this package, class name, parameter set file in ssp/: for a component
+# with named profiles, its default profile's file <name>_<profile>.ssv)
 _WHERE = {
     "plant": ("plant", "Plant", "airframe.ssv"),
-    "controller": ("controller", "Controller", "controller.ssv"),
-    "detector": ("detector", "FaultDetector", "detector.ssv"),
+    "sensors": ("sensors", "Sensors", "sensors_mocap.ssv"),
+    "controller": ("controller", "Controller", "controller_mocap.ssv"),
+    "detector": ("detector", "FaultDetector", "detector_mocap.ssv"),
     "trajectory": ("trajectory", "Trajectory", "trajectory.ssv"),
     "wind": ("wind", "Wind", "wind.ssv"),
 }

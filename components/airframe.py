@@ -32,14 +32,15 @@ STATE_NAMES = ("phi", "theta", "psi", "x", "y", "z",
                "phi_dot", "theta_dot", "psi_dot", "x_dot", "y_dot", "z_dot")
 
 
-def state_vars(kind: str = "") -> tuple[Var, ...]:
+def state_vars(kind: str = "", prefix: str = "") -> tuple[Var, ...]:
     """The 12 variables of the state of eq. (31) as the FMI names ``eta[1..3]``, ``pos[1..3]``,
-    ``eta_dot[1..3]``, ``vel[1..3]``; ``kind`` ("measured", ...) starts each description."""
+    ``eta_dot[1..3]``, ``vel[1..3]`` (each after ``prefix``); ``kind`` ("measured", ...) starts
+    each description."""
     k = f"{kind} " if kind else ""
-    return (vector("eta", 3, "rad", k + "Euler angle {i} (phi, theta, psi)")
-            + vector("pos", 3, "m", k + "position, NED component {i}")
-            + vector("eta_dot", 3, "rad/s", k + "Euler rate {i}")
-            + vector("vel", 3, "m/s", k + "velocity, NED component {i}"))
+    return (vector(prefix + "eta", 3, "rad", k + "Euler angle {i} (phi, theta, psi)")
+            + vector(prefix + "pos", 3, "m", k + "position, NED component {i}")
+            + vector(prefix + "eta_dot", 3, "rad/s", k + "Euler rate {i}")
+            + vector(prefix + "vel", 3, "m/s", k + "velocity, NED component {i}"))
 
 
 @dataclass(frozen=True)

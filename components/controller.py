@@ -20,6 +20,7 @@ and pitch. ``fault_law`` chooses the attitude law there:
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -68,9 +69,26 @@ class ControllerParams(ModelParams):
     eps_red: float = param(1.0, "rad/s", "reduced attitude: sigmoid width", 0.0, lo_open=True)
     tilt_max_fault: float = param(0.5, "rad", "largest commanded tilt in fault mode", 0.0, 1.4,
                                   lo_open=True)
+    # measurement filter of the outer loop (0: the measurement as it is)
+    vel_filter_tau: float = param(0.02, "s", "time constant of the low-pass on the measured "
+                                  "velocity (0: none)", 0.0, 10.0)
+    pos_filter_tau: float = param(0.0, "s", "time constant of the complementary filter on the "
+                                  "measured position, the filtered velocity between (0: none)",
+                                  0.0, 100.0)
+    rate_filter_tau: float = param(0.0, "s", "time constant of the low-pass on the angular rates "
+                                   "of the inner loop (Euler rates and body rates)", 0.0, 1.0)
 
 
 DEFAULT_CONTROLLER = ControllerParams()
+#: the controller for each sensor profile (``ssp/controller_<name>.ssv``): without noise the
+#: measurement as it is; with motion capture a 20 ms low-pass on the velocity (it halves the
+#: command jitter of a hover); outdoors (0.3 m of position noise) the outer loop flies on a
+#: filtered position and velocity
+PROFILES = {
+    "ideal": dataclasses.replace(DEFAULT_CONTROLLER, vel_filter_tau=0.0),
+    "mocap": DEFAULT_CONTROLLER,
+    "outdoor": dataclasses.replace(DEFAULT_CONTROLLER, vel_filter_tau=0.05, pos_filter_tau=1.0),
+}
 
 _IN = (state_vars("measured")
        + vector("pos_ref", 3, "m", "reference position, NED component {i}")
@@ -105,6 +123,7 @@ class Controller(Component):
     NAME = "controller"
     INPUTS = _IN
     OUTPUTS = _OUT
+    PROFILES = PROFILES
 
     @classmethod
     def default_params(cls) -> ControllerParams:
@@ -126,20 +145,60 @@ class Controller(Component):
         self.mode = 0
         self.integ = [0.0] * 6  # integrals of the x, y, z, phi, theta, psi errors, m.s / rad.s
         self._err = [0.0] * 6
+        self.est = None  # filtered position and velocity (NED, m and m/s) once stepping
+        self.rates = None  # filtered Euler rates and body rates (rad/s) once stepping
         p = self.params
         self.y = [p.mass * p.g / 4.0] * 4 + [0, 0.0, 0.0, 0.0]  # hover until the first step
 
     # --- outer loop -------------------------------------------------------------------------
+    def _filter(self, dt: float) -> None:
+        """The outer loop's position and velocity: a first-order low-pass of the measured
+        velocity, and a complementary filter of the position (integrating that velocity, pulled
+        towards the measured position with ``pos_filter_tau``); zero time constants pass the
+        measurement through."""
+        p = self.params
+        u = self.u
+        eta, etad = u[IN.eta:IN.eta + 3], u[IN.eta_dot:IN.eta_dot + 3]
+        wm = list(body_rates(eta[0], eta[1], *etad))
+        if self.rates is None or p.rate_filter_tau <= 0.0:
+            self.rates = [list(etad), wm]
+        else:
+            a = 1.0 - math.exp(-dt / p.rate_filter_tau)
+            ef, wf = self.rates
+            self.rates = [[v + a * (m - v) for v, m in zip(ef, etad)],
+                          [v + a * (m - v) for v, m in zip(wf, wm)]]
+        pm, vm = u[IN.pos:IN.pos + 3], u[IN.vel:IN.vel + 3]
+        if self.est is None:
+            self.est = [list(pm), list(vm)]
+            return
+        pf, vf = self.est
+        if p.vel_filter_tau > 0.0:
+            a = 1.0 - math.exp(-dt / p.vel_filter_tau)
+            vf = [v + a * (m - v) for v, m in zip(vf, vm)]
+        else:
+            vf = list(vm)
+        if p.pos_filter_tau > 0.0:
+            a = 1.0 - math.exp(-dt / p.pos_filter_tau)
+            pred = [x + dt * v for x, v in zip(pf, vf)]
+            pf = [x + a * (m - x) for x, m in zip(pred, pm)]
+        else:
+            pf = list(pm)
+        self.est = [pf, vf]
+
     def _desired_force(self, tilt_max: float):
         """Desired force (NED), N, from the position SMC (eqs. 11-16) plus known drag."""
         p = self.params
         u = self.u
+        if self.est is None:
+            pos, vel = u[IN.pos:IN.pos + 3], u[IN.vel:IN.vel + 3]
+        else:
+            pos, vel = self.est
         out = []
         integ = self.integ
         err = self._err
         for i in range(3):
-            e = u[IN.pos + i] - u[IN.pos_ref + i]
-            ed = u[IN.vel + i] - u[IN.vel_ref + i]
+            e = pos[i] - u[IN.pos_ref + i]
+            ed = vel[i] - u[IN.vel_ref + i]
             lam, ki, rho, eps = ((p.lambda_z, p.ki_z, p.rho_z, p.eps_z) if i == 2
                                  else (p.lambda_xy, p.ki_xy, p.rho_xy, p.eps_xy))
             ie = _clip(ki * integ[i], p.int_max_pos)
@@ -147,10 +206,9 @@ class Controller(Component):
             a = u[IN.acc_ref + i] - lam * ed - ki * e - rho * _sig(s, eps)  # eqs. (14)-(16)
             err[i] = e
             out.append(a)
-        v = IN.vel
-        fx = p.mass * out[0] + p.drag_x * u[v]
-        fy = p.mass * out[1] + p.drag_y * u[v + 1]
-        fz = p.mass * (out[2] - p.g) + p.drag_z * u[v + 2]
+        fx = p.mass * out[0] + p.drag_x * vel[0]
+        fy = p.mass * out[1] + p.drag_y * vel[1]
+        fz = p.mass * (out[2] - p.g) + p.drag_z * vel[2]
         # limit the tilt of the desired force, keeping its vertical part
         if fz > -1e-6:
             fz = -1e-6
@@ -165,6 +223,7 @@ class Controller(Component):
     def step(self, t: float, dt: float) -> None:
         """Command from the inputs at t, then integrate the tracking errors over the step."""
         mode_before = self.mode
+        self._filter(dt)
         self.update_outputs()
         p = self.params
         if self.mode != mode_before:
@@ -178,7 +237,10 @@ class Controller(Component):
         p = self.params
         u = self.u
         phi, theta, psi = u[IN.eta], u[IN.eta + 1], u[IN.eta + 2]
-        phid, thetad, psid = u[IN.eta_dot], u[IN.eta_dot + 1], u[IN.eta_dot + 2]
+        if self.rates is None:
+            phid, thetad, psid = u[IN.eta_dot], u[IN.eta_dot + 1], u[IN.eta_dot + 2]
+        else:
+            phid, thetad, psid = self.rates[0]
         fault = int(round(u[IN.fault]))
         rotor = int(round(u[IN.rotor]))
         mode = rotor if (fault == 1 and 1 <= rotor <= 4) else 0
@@ -196,7 +258,10 @@ class Controller(Component):
         zx, zy, zz = body_z_axis(phi, theta, psi)
         # thrust: the desired force projected on the body axis (eq. 15 uses its vertical part)
         thrust = max(0.0, -(fx * zx + fy * zy + fz * zz))
-        pr, qr, rr = body_rates(phi, theta, phid, thetad, psid)
+        if self.rates is None:
+            pr, qr, rr = body_rates(phi, theta, phid, thetad, psid)
+        else:
+            pr, qr, rr = self.rates[1]
         jx, jy, jz = p.J_x, p.J_y, p.J_z
         h_rot = self._rotor_momentum()
         gx, gy, gz = gyro(pr, qr, rr, jx, jy, jz, h_rot)
@@ -292,10 +357,13 @@ class Controller(Component):
 
     def get_state(self) -> dict:
         return {"mode": self.mode, "integ": list(self.integ), "u": list(self.u),
-                "y": list(self.y)}
+                "y": list(self.y), "est": self.est, "rates": self.rates}
 
     def set_state(self, state: dict) -> None:
         self.mode = int(state["mode"])
         self.integ = [float(v) for v in state["integ"]]
         self.u = [float(v) for v in state["u"]]
         self.y = [float(v) if i != OUT.mode else int(v) for i, v in enumerate(state["y"])]
+        self.est = None if state["est"] is None else [[float(v) for v in x] for x in state["est"]]
+        self.rates = None if state["rates"] is None else [[float(v) for v in x]
+                                                          for x in state["rates"]]

@@ -24,6 +24,7 @@ decision layer is :mod:`.decision`.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -34,26 +35,36 @@ from .interface import Component, Var, layout, vector
 from .params import param
 from .rigidbody import (PITCH_SIGN, ROLL_SIGN, YAW_SIGN, BodyConstants, body_constants,
                         body_z_axis)
+from .sensors import IDEAL, MOCAP, OUTDOOR
 
 try:
-    from . import detector_gains as _gains
-    _L, _XI, _POLES = _gains.L, _gains.XI, _gains.POLES
+    from .detector_gains import DEFAULT as _DEFAULT_GAINS, GAINS
 except ImportError:  # the gains module is being generated (``quadfdi design``)
-    _L = _XI = tuple((0.0,) * 12 for _ in range(12))
-    _POLES = (0.0,) * 12
+    _ZERO = tuple((0.0,) * 12 for _ in range(12))
+    GAINS = {"mocap": {"poles": (0.0,) * 12, "L": _ZERO, "Xi": _ZERO, "noise_gain": _ZERO}}
+    _DEFAULT_GAINS = "mocap"
+_G = GAINS[_DEFAULT_GAINS]
 
 __all__ = ["DetectorParams", "FaultDetector", "DEFAULT_DETECTOR", "MONITORED", "decide",
+           "residue_sigmas",
            "measured_terms", "rates",
            "model_derivative", "IN", "OUT"]
 
-#: phi, theta, x, y, z (Table 2; the yaw residue is excluded, paper §5.1)
-MONITORED = (1, 1, 0, 1, 1, 1, 0, 0, 0, 0, 0, 0)
+#: the residues that enter Flag1: phi, theta, x, y, z as in Table 2 (the yaw residue is
+#: excluded, paper §5.1), and the roll and pitch rates (under noise the first to see a lost rotor)
+MONITORED = (1, 1, 0, 1, 1, 1, 1, 1, 0, 0, 0, 0)
+#: the paper's residues only (the noise-free profile)
+MONITORED_PAPER = (1, 1, 0, 1, 1, 1, 0, 0, 0, 0, 0, 0)
 _K_ANG = (1.0, 0.05, 0.0004)
 _K_POS = (1.0, 0.05, 0.002)
 
 
+_K_RATE = (1.0, 0.05, 0.0)  # the rates as the angles, their offset from the noise floor only
+
+
 def _table2(k: int) -> tuple:
-    return tuple(_K_ANG[k] if i < 3 else (_K_POS[k] if i < 6 else 0.0) for i in range(12))
+    return tuple(_K_ANG[k] if i < 3 else (_K_POS[k] if i < 6 else _K_RATE[k])
+                 for i in range(12))
 
 
 @dataclass(frozen=True)
@@ -62,9 +73,12 @@ class DetectorParams(ModelParams):
 
     tau_up: float = param(HUMMINGBIRD.tau_up, "s", "motor time constant, rising (0: none)", 0.0)
     tau_down: float = param(HUMMINGBIRD.tau_down, "s", "motor time constant, falling", 0.0)
-    L: tuple = param(_L, "1/s", "observer gain L (12 x 12; from `quadfdi design`)", -1e7, 1e7)
-    Xi: tuple = param(_XI, "", "Lyapunov matrix Xi of A_o (12 x 12; from `quadfdi design`)",
+    L: tuple = param(_G["L"], "1/s", "observer gain L (12 x 12; from `quadfdi design`)", -1e7,
+                     1e7)
+    Xi: tuple = param(_G["Xi"], "", "Lyapunov matrix Xi of A_o (12 x 12; from `quadfdi design`)",
                       -1e7, 1e7)
+    noise_gain: tuple = param(_G["noise_gain"], "1", "residue variance per unit measurement "
+                              "variance (12 x 12, of L; from `quadfdi design`)", 0.0, 1e9)
     # eqs. (38)-(39), Table 2
     monitor: tuple = param(MONITORED, "", "1 where a residue enters Flag1 (x_1..x_12)", 0, 1,
                            type="Integer")
@@ -81,16 +95,50 @@ class DetectorParams(ModelParams):
     window2: float = param(0.1, "s", "moving window of the loss estimates", 0.0, 10.0, lo_open=True)
     threshold2: float = param(0.7, "1", "Flag2 is 0 when an averaged estimate exceeds", 0.0, 1.0)
     # eq. (42)
-    rho_alpha: float = param(600.0, "1/(N.s)", "adaptation gain rho_alpha", 0.0)
+    rho_alpha: float = param(200.0, "1/(N.s)", "adaptation gain rho_alpha", 0.0)
     f_norm: float = param(1.756, "N", "thrust above which the adaptation gain stops growing "
                           "(normalized gradient)", 0.0, lo_open=True)
+    w_translation: float = param(1.0, "1", "weight of the translational rows of B(x) Lambda in "
+                                 "eq. (42) (0: the torques alone)", 0.0, 1.0)
     # Table 1 and isolation
     pullback: float = param(0.5, "s", "both flags normal this long clears the decision", 0.0)
     isolation_threshold: float = param(0.8, "1", "alpha_hat that isolates a rotor", 0.0, 1.0,
                                        lo_open=True)
+    # the sensor specification (never the noise realization): noise floors and the delay
+    sigma_eta: tuple = param(MOCAP.sigma_eta, "rad", "specified noise of the measured Euler "
+                             "angles", 0.0, 1.0)
+    sigma_pos: tuple = param(MOCAP.sigma_pos, "m", "specified noise of the measured position",
+                             0.0, 100.0)
+    sigma_eta_dot: tuple = param(MOCAP.sigma_eta_dot, "rad/s", "specified noise of the measured "
+                                 "Euler rates", 0.0, 10.0)
+    sigma_vel: tuple = param(MOCAP.sigma_vel, "m/s", "specified noise of the measured velocity",
+                             0.0, 10.0)
+    k_noise: float = param(4.0, "1", "noise floor of the bounds: K_3 >= k_noise times the "
+                           "residue's standard deviation", 0.0, 100.0)
+    measurement_delay: int = param(1, "", "steps by which the measurement lags the thrust "
+                                   "command input (the sensors' latency + 1 in a Jacobi loop)",
+                                   0, 1000, type="Integer")
 
 
 DEFAULT_DETECTOR = DetectorParams()
+
+
+def _profile(name: str, sensors, **values) -> DetectorParams:
+    g = GAINS.get(name, _G)
+    return dataclasses.replace(DEFAULT_DETECTOR, L=g["L"], Xi=g["Xi"], noise_gain=g["noise_gain"],
+                               sigma_eta=sensors.sigma_eta, sigma_pos=sensors.sigma_pos,
+                               sigma_eta_dot=sensors.sigma_eta_dot, sigma_vel=sensors.sigma_vel,
+                               **values)
+
+
+#: the detector for each sensor profile (``ssp/detector_<name>.ssv``), told that profile's noise:
+#: ``ideal`` is the noise-free design (fast poles, the paper's residues, no noise floor),
+#: ``mocap`` the default, ``outdoor`` with a slow translation block whose rows do not enter eq. (42)
+PROFILES = {
+    "ideal": _profile("ideal", IDEAL, monitor=MONITORED_PAPER, rho_alpha=600.0, k_noise=0.0),
+    "mocap": DEFAULT_DETECTOR,
+    "outdoor": _profile("outdoor", OUTDOOR, w_translation=0.0, k_noise=3.0),
+}
 
 _IN = (state_vars("measured")
        + vector("thrust_cmd", 4, "N", "thrust command of rotor {i}"))
@@ -117,6 +165,17 @@ def measured_terms(x) -> tuple:
     tt = math.sin(x[1]) / ct
     zx, zy, zz = body_z_axis(x[0], x[1], x[2])
     return (sp, cp, ct, tt, zx, zy, zz)
+
+
+def residue_sigmas(p: "DetectorParams") -> list[float]:
+    """The standard deviation of each residue of observer 1 for white measurement noise of the
+    specified sigmas: var r_i = sigma_i^2 + sum_j G_ij sigma_j^2, with G = ``noise_gain`` the
+    observer's noise gains from the design (``quadfdi design``: the discrete Lyapunov equation of
+    the estimate's error at the design step)."""
+    sig = [*p.sigma_eta, *p.sigma_pos, *p.sigma_eta_dot, *p.sigma_vel]
+    noise = p.noise_gain
+    return [math.sqrt(sig[i] ** 2 + sum(noise[i][j] * sig[j] ** 2 for j in range(12)))
+            for i in range(12)]
 
 
 def spin_momentum(f, c: BodyConstants) -> float:
@@ -180,6 +239,7 @@ class FaultDetector(Component):
     NAME = "detector"
     INPUTS = _IN
     OUTPUTS = _OUT
+    PROFILES = PROFILES
 
     @classmethod
     def default_params(cls) -> DetectorParams:
@@ -197,6 +257,9 @@ class FaultDetector(Component):
         self._rotor_k = tuple((ROLL_SIGN[i] * p.l_w / p.J_x, PITCH_SIGN[i] * p.l_l / p.J_y,
                                YAW_SIGN[i] * p.mu / p.J_z) for i in range(4))
         self._mon = tuple(i for i in range(12) if p.monitor[i])
+        floor = [p.k_noise * sd for sd in residue_sigmas(p)]
+        self._K3u = [max(k, f) for k, f in zip(p.K_u3, floor)]
+        self._K3l = [max(k, f) for k, f in zip(p.K_l3, floor)]
         self._dt = None
         self.reset()
 
@@ -215,6 +278,7 @@ class FaultDetector(Component):
         self.flag1 = 1
         self.flag2 = 1
         self._windows = None
+        self._cmds = None  # the last measurement_delay thrust commands, oldest first
         self.y = [0.0] * OUT.flag1 + [1, 1, 0, 0]
 
     def update_outputs(self) -> None:
@@ -252,16 +316,22 @@ class FaultDetector(Component):
         if self._dt is None:
             self._dt = dt
             self._windows = self._make_windows(dt)
+            self._cmds = [list(u[IN.thrust_cmd:IN.thrust_cmd + 4])] * p.measurement_delay
         elif abs(dt - self._dt) > 1e-6 * self._dt:
             # a master on a nanosecond clock hands steps that differ from the first by ulps
             raise StepError("communication step size", dt,
                             f"constant ({self._dt} s) for the moving windows", self.NAME)
         x = u[IN.eta:IN.eta + _NX]
         fmax = p.f_max
+        # the commands that acted over the interval the measurement belongs to
+        cmds = u[IN.thrust_cmd:IN.thrust_cmd + 4]
+        if self._cmds:
+            self._cmds.append(cmds)
+            cmds = self._cmds.pop(0)
         # model thrust: the commands through the motors' lag; its mean over the step drives the model
         fmean = []
         for i in range(4):
-            cmd = min(max(u[IN.thrust_cmd + i], 0.0), fmax)
+            cmd = min(max(cmds[i], 0.0), fmax)
             f0 = self.F[i]
             tau = p.tau_up if cmd > f0 else p.tau_down
             if tau > 0.0:
@@ -290,6 +360,7 @@ class FaultDetector(Component):
         g1 = sp * tt * xi[6] + cp * xi[7] + sp / ct * xi[8]
         g2 = cp * tt * xi[6] - sp * xi[7] + cp / ct * xi[8]
         gv = -(zx * xi[9] + zy * xi[10] + zz * xi[11]) * c.inv_m
+        gv *= p.w_translation
         gain = dt * p.rho_alpha
         fn = p.f_norm
         alpha = []
@@ -312,8 +383,8 @@ class FaultDetector(Component):
         for n, i in enumerate(self._mon):
             mean = w["r"][n].push(r[i])                 # (1/T) int_{t-T}^t r
             dev = w["d"][n].push(r[i] - mean)           # (1/T) int (r - (1/T) int r)
-            upper[i] = p.K_u1[i] * mean + p.K_u2[i] * dev + p.K_u3[i]   # eq. (38)
-            lower[i] = p.K_l1[i] * mean + p.K_l2[i] * dev - p.K_l3[i]   # eq. (39)
+            upper[i] = p.K_u1[i] * mean + p.K_u2[i] * dev + self._K3u[i]   # eq. (38)
+            lower[i] = p.K_l1[i] * mean + p.K_l2[i] * dev - self._K3l[i]   # eq. (39)
             if not lower[i] <= r[i] <= upper[i]:
                 inside = 0
         self.flag1 = 1 if w["f1"].push(inside) >= p.threshold1 else 0
@@ -333,7 +404,7 @@ class FaultDetector(Component):
             "u": list(self.u), "y": list(self.y), "xh1": list(self.xh1), "xh2": list(self.xh2),
             "F": list(self.F), "alpha": list(self.alpha), "fault": self.fault,
             "rotor": self.rotor, "normal_time": self.normal_time, "flag1": self.flag1,
-            "flag2": self.flag2, "dt": self._dt,
+            "flag2": self.flag2, "dt": self._dt, "cmds": self._cmds,
             "windows": None if w is None else {
                 "r": [x.state() for x in w["r"]], "d": [x.state() for x in w["d"]],
                 "f1": w["f1"].state(), "a": [x.state() for x in w["a"]]},
@@ -350,6 +421,7 @@ class FaultDetector(Component):
         self.normal_time = float(s["normal_time"])
         self.flag1, self.flag2 = int(s["flag1"]), int(s["flag2"])
         self._dt = s["dt"]
+        self._cmds = None if s["cmds"] is None else [[float(v) for v in c] for c in s["cmds"]]
         w = s["windows"]
         self._windows = None if w is None else {
             "r": [Window.from_state(x) for x in w["r"]],

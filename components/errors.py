@@ -36,6 +36,9 @@ class _ValueNotAllowed(QuadfdiError, ValueError):
         self.allowed = allowed
         self.component = component
 
+    def __reduce__(self):  # it crosses process boundaries (campaign workers)
+        return type(self), (self.name, self.value, self.allowed, self.component)
+
 
 class ParameterError(_ValueNotAllowed):
     """A parameter value outside what is allowed; the message names it, the value and the range."""

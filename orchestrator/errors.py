@@ -29,6 +29,9 @@ class InputFileError(QuadfdiError, ValueError):
         super().__init__(one_line(f"{self.file}: {field} = {_short(value)} is not allowed: "
                                   f"{allowed}"))
 
+    def __reduce__(self):  # it crosses process boundaries (campaign workers)
+        return type(self), (self.file, self.field, self.value, self.allowed)
+
 
 def _short(value: Any, limit: int = 200) -> str:
     text = repr(value)
@@ -45,6 +48,9 @@ class SlaveError(QuadfdiError, RuntimeError):
         self.message = message
         when = "before the first step" if time is None else f"at t = {time:.6g} s"
         super().__init__(one_line(f"slave {slave!r} failed {when}: {message}"))
+
+    def __reduce__(self):
+        return type(self), (self.slave, self.time, self.message)
 
 
 class NotAvailableError(QuadfdiError, NotImplementedError):

@@ -1,8 +1,10 @@
 """The paper's cases (§5) as one command: run each scenario, print one table.
 
 ``quadfdi cases [--engine inprocess] [--workers N]`` runs the scenarios in ``ssp/scenarios/``
-that reproduce Figs. 10-12 and prints, per case, the detection delay, the alarms, the tracking
-errors and the spin rate; the tests assert the targets on the same summaries.
+that reproduce Figs. 10-12 at the default (motion-capture) sensors, and a total loss with ideal,
+twice as noisy, 10 ms late and outdoor sensors, and prints, per case, the detection delay, the
+alarms, the tracking errors and the spin rate; the tests assert the targets on the same
+summaries.
 """
 from __future__ import annotations
 
@@ -27,6 +29,13 @@ CASES = (
     ("gust", "square_gust.json"),
     ("gust + loss rotor 2", "square_gust_rotor2_loss.json"),
     ("hover, loss rotor 2", "hover_rotor2_loss.json"),
+    # the same world without noise, and the other sensors (the sensor issue)
+    ("ideal: loss rotor 2", "square_rotor2_loss_ideal.json"),
+    ("ideal: hover, loss 2", "hover_rotor2_loss_ideal.json"),
+    ("2x noise: loss rotor 2", "square_rotor2_loss_noise2x.json"),
+    ("10 ms: loss rotor 2", "square_rotor2_loss_latency10.json"),
+    ("outdoor: nominal", "square_nominal_outdoor.json"),
+    ("outdoor: loss rotor 2", "square_rotor2_loss_outdoor.json"),
 )
 
 

@@ -29,6 +29,12 @@ Keys (all optional except as noted):
                  They apply after the SSD's parameter bindings (``.ssv`` files), so the
                  scenario wins; the bound values are checked against the component's Params
                  (name, type, unit, range) and a bad one names its .ssv file.
+``profiles``     ``{"component": "name"}``: the component's named parameter set, the file
+                 ``<component>_<name>.ssv`` next to the SSD (``{"sensors": "outdoor"}`` takes
+                 ``sensors_outdoor.ssv``), applied after the SSD's bindings and before
+                 ``parameters``; checked like a bound set (a bad value names its file). A
+                 string names one profile for every component that has it
+                 (``"profiles": "outdoor"``: sensors, controller and detector outdoors).
 ``seed``         integer >= 0 given to every component with a ``seed`` parameter unless
                  ``parameters`` sets it.
 ``system``       path of the system (a folder holding SystemStructure.ssd, an .ssd or an .ssp),
@@ -52,7 +58,7 @@ from ..components.params import (ParameterError, is_number, names_text, param_na
 from .errors import InputFileError
 from .paths import SYSTEM_DIR
 from .system.ssd import SystemStructure, load_ssd
-from .system.ssv import apply_parameter_sets
+from .system.ssv import apply_parameter_sets, load_ssv
 
 __all__ = ["DEFAULT_SYSTEM", "ACTIONS", "MAX_FILE_BYTES", "MAX_DEPTH", "Event", "Scenario",
            "load_scenario", "read_mapping"]
@@ -66,7 +72,8 @@ MAX_DEPTH = 64
 #: the modifier actions of libcosim's scenario format
 ACTIONS = ("override", "bias", "reset")
 
-_TOP_KEYS = ("description", "end", "stepSize", "defaults", "events", "parameters", "seed",
+_TOP_KEYS = ("description", "end", "stepSize", "defaults", "events", "parameters", "profiles",
+             "seed",
              "system")
 _DEFAULT_KEYS = ("model", "variable", "action")
 _EVENT_KEYS = ("time", "model", "variable", "action", "value")
@@ -372,6 +379,7 @@ def _parameters(file: Path, data: dict, system: SystemStructure, classes: dict[s
         for fmi_name, v in items:
             values[model][fmi_name] = v
             keys[(model, fmi_name)] = key
+    profiles = _profiles(file, data, system, classes)
     params: dict[str, Any] = {}
     bound: dict[str, dict[str, Any]] = {}
     for model, cls in classes.items():
@@ -380,8 +388,13 @@ def _parameters(file: Path, data: dict, system: SystemStructure, classes: dict[s
                                                 model)
         coerced = param_values(defaults)
         bound[model] = {n: coerced[n] for n in origin}
+        if model in profiles:  # checked like a bound set; the scenario's own values win
+            with_profile, chosen = apply_parameter_sets((profiles[model],), defaults, model)
+            coerced = param_values(with_profile)
+            values[model] = {**{n: coerced[n] for n in chosen}, **values[model]}
         given = values[model]
-        if seed is not None and "seed" in param_names(defaults) and "seed" not in given:
+        explicit = {n for (m, n) in keys if m == model}
+        if seed is not None and "seed" in param_names(defaults) and "seed" not in explicit:
             given["seed"] = seed
         try:
             p = with_values(defaults, given)
@@ -408,3 +421,32 @@ def _parameters(file: Path, data: dict, system: SystemStructure, classes: dict[s
         coerced = param_values(p)
         values[model] = {n: coerced[n] for n in given}
     return values, params, bound
+
+
+def _profiles(file: Path, data: dict, system: SystemStructure, classes: dict[str, type]) -> dict:
+    """``{element: ParameterSet}`` of the scenario's ``profiles`` (see the module docstring)."""
+    raw = data.get("profiles", {})
+    root = Path(system.root or Path(system.file).parent)
+    if isinstance(raw, str):
+        having = {m: raw for m in classes
+                  if (root / f"{system.element(m).stem}_{raw}.ssv").is_file()}
+        if not having:
+            names = sorted({p.stem.split("_", 1)[1] for p in root.glob("*_*.ssv")})
+            raise InputFileError(file, "profiles", raw, "a profile some component has: "
+                                 + (", ".join(names) or "none next to the SSD"))
+        raw = having
+    if not isinstance(raw, dict):
+        raise InputFileError(file, "profiles", raw,
+                             '{"component": "profile name"} or one profile name for all')
+    out = {}
+    for model, name in raw.items():
+        where = f"profiles[{model!r}]"
+        if model not in classes:
+            raise InputFileError(file, where, model, "one of the components: " + ", ".join(classes))
+        stem = system.element(model).stem
+        known = sorted(p.stem[len(stem) + 1:] for p in root.glob(f"{stem}_*.ssv"))
+        if not isinstance(name, str) or name not in known:
+            raise InputFileError(file, where, name, f"a profile of {model} next to the SSD: "
+                                 + (", ".join(known) or f"none ({stem}_<name>.ssv)"))
+        out[model] = load_ssv(root / f"{stem}_{name}.ssv")
+    return out

@@ -67,6 +67,12 @@ def _detector():
     return {"threshold1": 0.4, "rho_alpha": 500.0}, inputs
 
 
+def _sensors():
+    inputs = {"true_" + n: v for n, v in _state_signals().items()}
+    return {"seed": 11, "latency_pos[1]": 3, "bias_vel[2]": 0.01, "drift_sigma_eta[1]": 0.001,
+            "drift_tau_eta[1]": 0.05}, inputs
+
+
 def _trajectory():
     return {"omega_n": 1.5, "waypoint_time[2]": 0.1, "waypoint_x[2]": 1.0, "yaw": 0.2}, {}
 
@@ -76,8 +82,8 @@ def _wind():
             "gust_duration": 0.2, "gust_force[1]": 1.0, "gust_moment[3]": 0.01}, {}
 
 
-CASES = {"plant": _plant, "controller": _controller, "detector": _detector,
-         "trajectory": _trajectory, "wind": _wind}
+CASES = {"plant": _plant, "sensors": _sensors, "controller": _controller,
+         "detector": _detector, "trajectory": _trajectory, "wind": _wind}
 
 
 def case(name: str) -> tuple[dict, dict]:

@@ -4,12 +4,13 @@ import pytest
 
 from quadfdi.components import detector_gains
 from quadfdi.components.controller import Controller
-from quadfdi.components.detector import (DEFAULT_DETECTOR, FaultDetector, decide,
+from quadfdi.components.detector import (DEFAULT_DETECTOR, PROFILES, FaultDetector, decide,
                                          measured_terms, model_derivative, rates)
+from quadfdi.components.params import with_values
 from quadfdi.components.plant import Plant
 from quadfdi.components.rigidbody import (PITCH_SIGN, ROLL_SIGN, YAW_SIGN, body_constants,
                                           body_rates, body_z_axis, gyro, h_times, hdot_omega)
-from quadfdi.orchestrator.design import DEFAULT_POLES, design_gains
+from quadfdi.orchestrator.design import POLES, design_gains, noise_gains, pole_list
 
 OUT = FaultDetector.output_index()
 DT = 1e-3
@@ -17,7 +18,9 @@ DT = 1e-3
 
 def hover_loop(seconds, alpha=None, wind_moment=None, ref_x=0.0, gust_start=0.2):
     """Plant, controller and detector in a Jacobi loop at 1 ms around a hover at 2 m."""
-    plant, ctl, det = Plant(), Controller(), FaultDetector()
+    # the plant's state straight into the detector: no sensor, no measurement delay, no noise
+    plant, ctl = Plant(), Controller()
+    det = FaultDetector(with_values(PROFILES["ideal"], {"measurement_delay": 0}))
     ci = Controller.input_index()
     det.u[0:12] = plant.y[0:12]
     det.u[12:16] = ctl.y[0:4]
@@ -44,21 +47,28 @@ def hover_loop(seconds, alpha=None, wind_moment=None, ref_x=0.0, gust_start=0.2)
     return history
 
 
-def test_gain_places_the_requested_poles():
-    lgain, xi, a_lin = design_gains()
+@pytest.mark.parametrize("profile", sorted(POLES))
+def test_gain_places_the_requested_poles(profile):
+    lgain, xi, a_lin = design_gains(None, POLES[profile])
     eig = np.sort(np.linalg.eigvals(a_lin - lgain @ np.eye(12)).real)
-    assert eig == pytest.approx(np.sort(DEFAULT_POLES), abs=1e-6)
+    assert eig == pytest.approx(np.sort(pole_list(POLES[profile])), abs=1e-6)
     a_o = a_lin - lgain
     assert np.abs(a_o.T @ xi + xi @ a_o + np.eye(12)).max() < 1e-8
     assert np.all(np.linalg.eigvalsh(0.5 * (xi + xi.T)) > 0)
+    assert not lgain[:, 6:].any()  # the rate columns are zero (see orchestrator/design.py)
 
 
-def test_stored_gains_are_the_designed_ones():
+@pytest.mark.parametrize("profile", sorted(POLES))
+def test_stored_gains_are_the_designed_ones(profile):
     """components/detector_gains.py is what `quadfdi design` computes now (not stale)."""
-    lgain, xi, _ = design_gains()
-    assert np.array(detector_gains.L) == pytest.approx(lgain, rel=1e-9, abs=1e-9)
-    assert np.array(detector_gains.XI) == pytest.approx(xi, rel=1e-9, abs=1e-12)
-    assert tuple(detector_gains.POLES) == tuple(DEFAULT_POLES)
+    lgain, xi, a_lin = design_gains(None, POLES[profile])
+    stored = detector_gains.GAINS[profile]
+    # the design's round-off (entries of 1e-11 that the stored module rounds to zero) aside
+    assert np.array(stored["L"]) == pytest.approx(lgain, rel=1e-9, abs=1e-9)
+    assert np.array(stored["Xi"]) == pytest.approx(xi, rel=1e-9, abs=1e-9)
+    assert np.array(stored["noise_gain"]) == pytest.approx(noise_gains(a_lin, lgain), rel=1e-9,
+                                                           abs=1e-9)
+    assert tuple(stored["poles"]) == tuple(pole_list(POLES[profile]))
 
 
 def test_residues_stay_near_zero_without_fault():

@@ -44,7 +44,7 @@ def test_build_writes_one_fmu_per_component(fmus):
 
 
 def test_build_rejects_an_unknown_name(tmp_path):
-    with pytest.raises(BuildError, match="'rotor'.*known: plant, controller"):
+    with pytest.raises(BuildError, match="'rotor'.*known: plant, sensors, controller"):
         build_fmus(tmp_path, ["rotor"])
     assert list(tmp_path.iterdir()) == []
 

@@ -58,6 +58,21 @@ def test_gust_alarms_end_with_the_gust(cases):
 
 
 def test_steady_spin_rate(cases):
-    s = cases["hover, loss rotor 2"]
-    spin = abs(s["spin_rate"]["mean_last_2s"])
+    """Without noise the spin is the physics' mu m g / yaw damping; with noise the rotor
+    opposite the lost one runs at a jittered, on average positive thrust and the spin is lower
+    (docs/design.md)."""
+    spin = abs(cases["ideal: hover, loss 2"]["spin_rate"]["mean_last_2s"])
     assert spin == pytest.approx(predicted_spin_rate(), rel=0.05)
+    noisy = abs(cases["hover, loss rotor 2"]["spin_rate"]["mean_last_2s"])
+    assert 0.6 * predicted_spin_rate() < noisy < spin
+
+
+@pytest.mark.parametrize("name, delay", [("ideal: loss rotor 2", 0.025),
+                                         ("2x noise: loss rotor 2", 0.08),
+                                         ("10 ms: loss rotor 2", 0.08),
+                                         ("outdoor: loss rotor 2", 0.1)])
+def test_other_sensors(cases, name, delay):
+    s = cases[name]
+    assert s["detection"]["rotor"] == 2 and s["detection"]["delay"] <= delay
+    assert s["tracking"]["final"] <= (0.5 if "outdoor" in name else 0.1)
+    assert cases["outdoor: nominal"]["alarms"] == []

@@ -3,6 +3,8 @@ the file, the field, the value and what is allowed; ``quadfdi run`` turns that i
 and one line on stderr."""
 from __future__ import annotations
 
+import dataclasses
+
 import json
 import subprocess
 import sys
@@ -110,11 +112,14 @@ def test_project_scenarios_load(path):
 
 
 def test_project_scenarios_cover_the_paper_cases():
+    from quadfdi.orchestrator.paper_cases import CASES
+
     names = {p.stem for p in SCENARIOS}
-    assert names == {"square_nominal", "square_rotor2_loe20", "square_rotor2_loe60",
+    assert names >= {"square_nominal", "square_rotor2_loe20", "square_rotor2_loe60",
                      "square_rotor2_loss", "square_rotor1_loss", "square_rotor3_loss",
                      "square_rotor4_loss", "square_gust_rotor2_loss", "square_gust",
                      "hover_rotor2_loss"}
+    assert names == {f.split(".")[0] for _, f in CASES}  # every shipped scenario is a case
     registry = REGISTRY
     hover = load_scenario(DEFAULT_SYSTEM / "scenarios" / "hover_rotor2_loss.json", registry)
     assert hover.params["trajectory"].n_waypoints == 1 and hover.end == 30.0
@@ -158,3 +163,38 @@ def test_scenario_without_system_uses_the_project_ssp(tmp_path):
     assert sc.system_path == DEFAULT_SYSTEM
     assert sc.step_size == 0.001  # from the SSD's osp:FixedStepAlgorithm
     assert Path(DEFAULT_SYSTEM, "SystemStructure.ssd").is_file()
+
+
+def test_a_profile_name_applies_to_every_component_that_has_it(tmp_path):
+    from quadfdi.components.controller import PROFILES as CONTROLLER
+    from quadfdi.components.detector import PROFILES as DETECTOR
+    from quadfdi.components.sensors import OUTDOOR
+
+    sc = load_scenario(write_scenario(tmp_path, "o.json", system=str(DEFAULT_SYSTEM), end=1.0,
+                                      profiles="outdoor"))
+    assert sc.params["sensors"] == dataclasses.replace(OUTDOOR, seed=0)
+    assert sc.params["detector"] == DETECTOR["outdoor"]
+    assert sc.params["controller"] == CONTROLLER["outdoor"]
+    assert sc.params["plant"] == REGISTRY["plant"].default_params()
+    # a dict picks per component; the scenario's own parameters and seed still win
+    sc = load_scenario(write_scenario(tmp_path, "d.json", system=str(DEFAULT_SYSTEM), end=1.0,
+                                      seed=5, profiles={"sensors": "ideal"},
+                                      parameters={"sensors.scale": 3.0}))
+    assert sc.params["sensors"].scale == 3.0 and sc.params["sensors"].seed == 5
+    assert sc.params["sensors"].sigma_pos == (0.0, 0.0, 0.0)
+    assert sc.params["detector"] == DETECTOR["mocap"]
+
+
+@pytest.mark.parametrize("profiles, field, allowed", [
+    ("indoor", "profiles", "a profile some component has: ideal, mocap, outdoor"),
+    ({"sensors": "indoor"}, "profiles['sensors']", "a profile of sensors next to the SSD: "
+                                                    "ideal, mocap, outdoor"),
+    ({"rotor": "ideal"}, "profiles['rotor']", "one of the components"),
+    (["ideal"], "profiles", "one profile name for all"),
+])
+def test_a_bad_profile_is_refused(tmp_path, profiles, field, allowed):
+    path = write_scenario(tmp_path, "p.json", system=str(DEFAULT_SYSTEM), end=1.0,
+                          profiles=profiles)
+    with pytest.raises(InputFileError) as e:
+        load_scenario(path)
+    assert e.value.field == field and allowed in e.value.allowed

@@ -33,17 +33,18 @@ def test_ssd_validates_against_ssp_1_0_schema(path):
 
 def test_project_ssd_model():
     system = load_ssd(DEFAULT_SYSTEM)
-    assert [e.name for e in system.elements] == ["plant", "controller", "detector", "trajectory",
-                                                 "wind"]
+    assert [e.name for e in system.elements] == ["plant", "sensors", "controller", "detector",
+                                                 "trajectory", "wind"]
     assert all(e.source == f"resources/{e.name}.fmu" for e in system.elements)
     assert system.experiment.start == 0.0
     assert system.experiment.stop == 20.0
     assert system.experiment.step_size == 0.001
     pairs = {(c.start_element, c.end_element) for c in system.connections}
-    assert pairs == {("trajectory", "controller"), ("plant", "controller"), ("plant", "detector"),
-                     ("controller", "plant"), ("controller", "detector"),
+    # the controller and the detector see the plant through the sensors only
+    assert pairs == {("trajectory", "controller"), ("plant", "sensors"), ("sensors", "controller"),
+                     ("sensors", "detector"), ("controller", "plant"), ("controller", "detector"),
                      ("detector", "controller"), ("wind", "plant")}
-    assert len(system.connections) == 10 + 12 + 12 + 4 + 4 + 2 + 6
+    assert len(system.connections) == 10 + 12 + 12 + 12 + 4 + 4 + 2 + 6
     ends = {(c.end_element, c.end_connector) for c in system.connections}
     assert ("plant", "alpha[2]") not in ends  # the fault comes from the scenario
     assert ("controller", "fault") in ends and ("controller", "rotor") in ends
@@ -53,7 +54,7 @@ def test_project_ssd_model():
     assert '<osp:FixedStepAlgorithm baseStepSize="0.001"/>' in text
 
 
-@pytest.mark.parametrize("name", ["plant", "trajectory", "wind", "controller", "detector"])
+@pytest.mark.parametrize("name", ["plant", "sensors", "trajectory", "wind", "controller", "detector"])
 def test_ssd_connectors_agree_with_component_classes(name):
     system = load_ssd(DEFAULT_SYSTEM)
     problems = check_connectors(system, {name: component_class(name)})

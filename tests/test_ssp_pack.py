@@ -171,7 +171,7 @@ def test_pack_writes_ssd_sets_and_fmus_reproducibly(tmp_path):
                          + [f"resources/{n}.fmu" for n in NAMES])
         ssd = (DEFAULT_SYSTEM / "SystemStructure.ssd").read_bytes()
         assert z.read("SystemStructure.ssd") == ssd
-        assert z.read("detector.ssv") == (DEFAULT_SYSTEM / "detector.ssv").read_bytes()
+        assert z.read("detector_mocap.ssv") == (DEFAULT_SYSTEM / "detector_mocap.ssv").read_bytes()
         assert z.read("resources/wind.fmu") == b"not really an FMU: wind"
         assert {i.date_time for i in z.infolist()} == {(1980, 1, 1, 0, 0, 0)}
     assert not list(tmp_path.glob(".*partial"))
@@ -205,7 +205,7 @@ def test_packed_archive_validates_and_loads_with_the_same_parameters(tmp_path):
 
 
 def test_missing_fmu_is_an_error_unless_allowed(tmp_path, capsys):
-    fmus = _fake_fmus(tmp_path, ("plant", "controller", "trajectory", "wind"))
+    fmus = _fake_fmus(tmp_path, ("plant", "sensors", "controller", "trajectory", "wind"))
     with pytest.raises(InputFileError) as e:
         pack_ssp(DEFAULT_SYSTEM, fmus, tmp_path / "q.ssp")
     assert e.value.file == str(fmus / "detector.fmu")
@@ -215,7 +215,7 @@ def test_missing_fmu_is_an_error_unless_allowed(tmp_path, capsys):
     out = pack_ssp(DEFAULT_SYSTEM, fmus, tmp_path / "q.ssp", allow_missing_fmus=True)
     with zipfile.ZipFile(out) as z:
         assert "resources/detector.fmu" not in z.namelist()
-        assert "resources/plant.fmu" in z.namelist() and "detector.ssv" in z.namelist()
+        assert "resources/plant.fmu" in z.namelist() and "detector_mocap.ssv" in z.namelist()
 
     args = ["ssp", "--ssd-dir", str(DEFAULT_SYSTEM), "--fmu-dir", str(fmus), "--out",
             str(tmp_path / "cli.ssp")]

@@ -46,15 +46,21 @@ def test_sets_equal_what_the_generator_makes_of_the_defaults(tmp_path):
     assert cli(["params", "--dir", str(tmp_path)]) == 1
 
 
-def test_design_writes_the_same_detector_set(tmp_path):
+def test_every_detector_profile_carries_its_designed_gains():
     from quadfdi.components import detector_gains
-    from quadfdi.orchestrator.design import write_detector_ssv
 
-    path = write_detector_ssv(detector_gains.L, detector_gains.XI, tmp_path)
-    assert path.read_bytes() == (DEFAULT_SYSTEM / "detector.ssv").read_bytes()
-    pset = load_ssv(path)
-    assert pset.values()["L[1,1]"] == detector_gains.L[0][0]
-    assert pset.values()["Xi[12,12]"] == detector_gains.XI[11][11]
+    for profile, gains in detector_gains.GAINS.items():
+        pset = load_ssv(DEFAULT_SYSTEM / f"detector_{profile}.ssv")
+        values = pset.values()
+        assert values["L[1,1]"] == gains["L"][0][0] and values["Xi[12,12]"] == gains["Xi"][11][11]
+        assert values["noise_gain[7,1]"] == gains["noise_gain"][6][0]
+
+
+def test_design_rewrites_the_gains_module_it_read(tmp_path):
+    from quadfdi.components import detector_gains
+    from quadfdi.orchestrator.design import gains_text
+
+    assert gains_text() == Path(detector_gains.__file__).read_text()
 
 
 @pytest.mark.parametrize("path", sorted(DEFAULT_SYSTEM.glob("*.ssv")), ids=lambda p: p.name)
@@ -81,7 +87,7 @@ def test_ssd_binds_each_component_to_its_set_and_keeps_the_step_annotation():
     assert system.experiment.step_size == 0.001
     assert '<osp:FixedStepAlgorithm baseStepSize="0.001"/>' in \
         (DEFAULT_SYSTEM / "SystemStructure.ssd").read_text()
-    detector = load_ssv(DEFAULT_SYSTEM / "detector.ssv")
+    detector = load_ssv(DEFAULT_SYSTEM / "detector_mocap.ssv")
     kinds = {p.name: (p.type, p.unit) for p in detector.parameters}
     assert kinds["L[3,7]"] == ("Real", "1/s") and kinds["monitor[1]"] == ("Integer", "")
     assert kinds["Xi[1,1]"] == ("Real", "") and kinds["mass"] == ("Real", "kg")

@@ -21,7 +21,8 @@ from ...components.units import BASE_UNITS, base_units
 from ..paths import SYSTEM_DIR
 from .xmlread import SSC_NS, SSV_NS
 
-__all__ = ["ssv_text", "write_parameter_set", "write_all", "stale_files",
+__all__ = ["ssv_text", "write_parameter_set", "write_all", "stale_files", "profile_file",
+           "component_sets",
            "create_command_parser", "command"]
 
 
@@ -72,11 +73,33 @@ def ssv_text(params: Any, name: str, description: str = "") -> str:
     return "\n".join(lines) + "\n"
 
 
+def profile_file(component: str, profile: str) -> str:
+    """The file of a component's named profile (``sensors_outdoor.ssv``)."""
+    return f"{component}_{profile}.ssv"
+
+
+def component_sets(component: str) -> dict[str, Any]:
+    """``{file name: Params}`` of every parameter set generated for ``component``: its default
+    set, and one per named profile when its class has ``PROFILES`` (``{name: Params}``)."""
+    cls = component_class(component)
+    profiles = getattr(cls, "PROFILES", {})
+    sets = {profile_file(component, name): params for name, params in profiles.items()}
+    default = parameter_set_file(component)
+    if profiles and default not in sets:
+        raise ValueError(f"{component}: its parameter set {default} is none of its profiles")
+    sets.setdefault(default, cls.default_params())
+    return sets
+
+
+def _text(file: str, params: Any) -> str:
+    doc = (type(params).__doc__ or "").strip().splitlines()
+    return ssv_text(params, Path(file).stem, doc[0].strip() if doc else "")
+
+
 def _default_text(component: str, params: Any = None) -> str:
     cls = component_class(component)
     p = params if params is not None else cls.default_params()
-    doc = (type(p).__doc__ or "").strip().splitlines()
-    return ssv_text(p, Path(parameter_set_file(component)).stem, doc[0].strip() if doc else "")
+    return _text(parameter_set_file(component), p)
 
 
 def write_parameter_set(component: str, params: Any = None, folder: str | Path = SYSTEM_DIR,
@@ -90,17 +113,29 @@ def write_parameter_set(component: str, params: Any = None, folder: str | Path =
     return path
 
 
+def _all_texts() -> dict[str, str]:
+    return {file: _text(file, params) for c in component_names()
+            for file, params in component_sets(c).items()}
+
+
 def write_all(folder: str | Path = SYSTEM_DIR) -> list[Path]:
-    """Write every registered component's set from its defaults; returns the paths."""
-    return [write_parameter_set(c, None, folder) for c in component_names()]
+    """Write every registered component's sets (default and profiles); returns the paths. A
+    file is rewritten only when its text changes."""
+    out = []
+    for file, text in _all_texts().items():
+        path = Path(folder) / file
+        if not path.is_file() or path.read_text(encoding="utf-8") != text:
+            path.write_text(text, encoding="utf-8")
+        out.append(path)
+    return out
 
 
 def stale_files(folder: str | Path = SYSTEM_DIR) -> list[Path]:
     """The sets in ``folder`` that are missing or differ from what :func:`write_all` writes."""
     out = []
-    for c in component_names():
-        path = Path(folder) / parameter_set_file(c)
-        if not path.is_file() or path.read_text(encoding="utf-8") != _default_text(c):
+    for file, text in _all_texts().items():
+        path = Path(folder) / file
+        if not path.is_file() or path.read_text(encoding="utf-8") != text:
             out.append(path)
     return out
 
