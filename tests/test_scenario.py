@@ -4,7 +4,6 @@ and one line on stderr."""
 from __future__ import annotations
 
 import dataclasses
-
 import json
 import subprocess
 import sys
