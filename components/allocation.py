@@ -10,6 +10,7 @@ Pure functions over the inverse mixer matrices, which :func:`inverse_mixers` com
 from __future__ import annotations
 
 import math
+from fractions import Fraction
 
 __all__ = ["inverse_mixers", "allocate4", "allocate3"]
 
@@ -17,19 +18,41 @@ __all__ = ["inverse_mixers", "allocate4", "allocate3"]
 def inverse_mixers(lw: float, ll: float, mu: float):
     """``(minv, minv3)``: the inverse of the 4x4 mixer of eq. (4) (rows: rotors; columns: T,
     tau_phi, tau_theta, tau_psi), and for each rotor that may be lost ``(kept rotors, 3x3
-    inverse)`` of the map from the three kept thrusts to (T, tau_phi, tau_theta)."""
-    import numpy as np
+    inverse)`` of the map from the three kept thrusts to (T, tau_phi, tau_theta).
 
+    Computed exactly (:func:`_exact_inverse`) and rounded once per entry, so the entries are
+    the doubles nearest the true inverse of the given matrix, on any machine.
+    """
     from .rigidbody import mixer
 
-    m4 = np.array(mixer(lw, ll, mu))
-    minv = tuple(tuple(float(v) for v in row) for row in np.linalg.inv(m4))
+    m4 = mixer(lw, ll, mu)
+    minv = _exact_inverse(m4)
     minv3 = []
     for lost in range(4):
-        keep = [i for i in range(4) if i != lost]
-        m3 = m4[:3][:, keep]
-        minv3.append((tuple(keep), tuple(tuple(float(v) for v in r) for r in np.linalg.inv(m3))))
+        keep = tuple(i for i in range(4) if i != lost)
+        minv3.append((keep, _exact_inverse([[m4[r][c] for c in keep] for r in range(3)])))
     return minv, tuple(minv3)
+
+
+def _exact_inverse(m) -> tuple:
+    """The inverse of the square matrix ``m`` (rows of floats) by Gauss-Jordan elimination in
+    rational arithmetic: every float is a rational, so nothing is rounded until the result.
+    ``ValueError`` for a singular matrix."""
+    n = len(m)
+    rows = [[Fraction(v) for v in row] + [Fraction(int(i == j)) for j in range(n)]
+            for i, row in enumerate(m)]
+    for col in range(n):
+        pivot = next((r for r in range(col, n) if rows[r][col] != 0), None)
+        if pivot is None:
+            raise ValueError("the mixer matrix is singular")
+        rows[col], rows[pivot] = rows[pivot], rows[col]
+        p = rows[col][col]
+        rows[col] = [v / p for v in rows[col]]
+        for r in range(n):
+            f = rows[r][col]
+            if r != col and f != 0:
+                rows[r] = [a - f * b for a, b in zip(rows[r], rows[col])]
+    return tuple(tuple(float(v) for v in row[n:]) for row in rows)
 
 
 def allocate4(mi, fmax: float, thrust: float, tx: float, ty: float, tz: float) -> list:

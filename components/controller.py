@@ -105,6 +105,17 @@ class Controller(Component):
     NAME = "controller"
     INPUTS = _IN
     OUTPUTS = _OUT
+    # update_outputs() in initialization: the whole law on the present inputs; the desired roll
+    # and pitch come from the outer loop's force (eqs. 11-19), its tilt limit from the mode
+    INITIAL_DEPENDENCIES = {
+        "thrust_cmd": ("*",),
+        "mode": ("fault", "rotor"),
+        "eta_des": ("pos", "vel", "pos_ref", "vel_ref", "acc_ref", "eta[3]", "fault", "rotor",
+                    "mass", "g", "drag_x", "drag_y", "drag_z", "lambda_xy", "lambda_z",
+                    "rho_xy", "rho_z", "eps_xy", "eps_z", "ki_xy", "ki_z", "int_max_pos",
+                    "tilt_max", "tilt_max_fault"),
+        "eta_des[3]": ("yaw_ref", "eta[3]", "fault", "rotor"),
+    }
 
     @classmethod
     def default_params(cls) -> ControllerParams:

@@ -34,6 +34,7 @@ from .interface import Component, Var, layout, vector
 from .params import param
 from .rigidbody import (PITCH_SIGN, ROLL_SIGN, YAW_SIGN, BodyConstants, body_constants,
                         body_z_axis)
+from .units import derived_unit
 
 try:
     from . import detector_gains as _gains
@@ -42,7 +43,8 @@ except ImportError:  # the gains module is being generated (``quadfdi design``)
     _L = _XI = tuple((0.0,) * 12 for _ in range(12))
     _POLES = (0.0,) * 12
 
-__all__ = ["DetectorParams", "FaultDetector", "DEFAULT_DETECTOR", "MONITORED", "decide",
+__all__ = ["DetectorParams", "FaultDetector", "DEFAULT_DETECTOR", "MONITORED", "STATE_UNITS",
+           "decide",
            "measured_terms", "rates",
            "model_derivative", "IN", "OUT"]
 
@@ -50,6 +52,17 @@ __all__ = ["DetectorParams", "FaultDetector", "DEFAULT_DETECTOR", "MONITORED", "
 MONITORED = (1, 1, 0, 1, 1, 1, 0, 0, 0, 0, 0, 0)
 _K_ANG = (1.0, 0.05, 0.0004)
 _K_POS = (1.0, 0.05, 0.002)
+
+
+#: the unit of each state of eq. (31): rad, m, rad/s, m/s
+STATE_UNITS = tuple(v.unit for v in state_vars())
+# L maps the output error (x_j) onto the rate of the estimate (x_i / s); Xi is scaled so that
+# eq. (42), alpha_dot = -rho_alpha F (B Lambda)^T Xi x_bar, holds with rho_alpha in 1/(N.s) and
+# B Lambda in (x_i / s) / N: Xi x_bar is in N.s / x_i
+_L_UNITS = tuple(tuple(derived_unit((ui, 1), ("s", -1), (uj, -1)) for uj in STATE_UNITS)
+                 for ui in STATE_UNITS)
+_XI_UNITS = tuple(tuple(derived_unit(("N", 1), ("s", 1), (ui, -1), (uj, -1))
+                        for uj in STATE_UNITS) for ui in STATE_UNITS)
 
 
 def _table2(k: int) -> tuple:
@@ -62,18 +75,19 @@ class DetectorParams(ModelParams):
 
     tau_up: float = param(HUMMINGBIRD.tau_up, "s", "motor time constant, rising (0: none)", 0.0)
     tau_down: float = param(HUMMINGBIRD.tau_down, "s", "motor time constant, falling", 0.0)
-    L: tuple = param(_L, "1/s", "observer gain L (12 x 12; from `quadfdi design`)", -1e7, 1e7)
-    Xi: tuple = param(_XI, "", "Lyapunov matrix Xi of A_o (12 x 12; from `quadfdi design`)",
-                      -1e7, 1e7)
+    L: tuple = param(_L, _L_UNITS, "observer gain L (12 x 12; from `quadfdi design`)",
+                     -1e7, 1e7)
+    Xi: tuple = param(_XI, _XI_UNITS, "Lyapunov matrix Xi of A_o (12 x 12; from "
+                      "`quadfdi design`)", -1e7, 1e7)
     # eqs. (38)-(39), Table 2
     monitor: tuple = param(MONITORED, "", "1 where a residue enters Flag1 (x_1..x_12)", 0, 1,
                            type="Integer")
     K_u1: tuple = param(_table2(0), "1", "upper bound gain K_u1 per state", -100.0, 100.0)
     K_u2: tuple = param(_table2(1), "1", "upper bound gain K_u2 per state", -100.0, 100.0)
-    K_u3: tuple = param(_table2(2), "", "upper bound offset K_u3 per state (state's unit)", 0.0)
+    K_u3: tuple = param(_table2(2), STATE_UNITS, "upper bound offset K_u3 per state", 0.0)
     K_l1: tuple = param(_table2(0), "1", "lower bound gain K_l1 per state", -100.0, 100.0)
     K_l2: tuple = param(_table2(1), "1", "lower bound gain K_l2 per state", -100.0, 100.0)
-    K_l3: tuple = param(_table2(2), "", "lower bound offset K_l3 per state (state's unit)", 0.0)
+    K_l3: tuple = param(_table2(2), STATE_UNITS, "lower bound offset K_l3 per state", 0.0)
     T_bound: float = param(0.015, "s", "window T of the adaptive bounds", 0.0, 10.0, lo_open=True)
     # Table 3
     window1: float = param(0.01, "s", "moving window of the residue flag", 0.0, 10.0, lo_open=True)
@@ -94,9 +108,12 @@ DEFAULT_DETECTOR = DetectorParams()
 
 _IN = (state_vars("measured")
        + vector("thrust_cmd", 4, "N", "thrust command of rotor {i}"))
-_OUT = (vector("residual", 12, "", "residue r_{i} = x_{i} - x_hat_{i} of observer 1 (eq. 34)")
-        + vector("bound_upper", 12, "", "adaptive upper bound of residue {i} (eq. 38; 0 if unmonitored)")
-        + vector("bound_lower", 12, "", "adaptive lower bound of residue {i} (eq. 39; 0 if unmonitored)")
+_OUT = (vector("residual", 12, STATE_UNITS,
+               "residue r_{i} = x_{i} - x_hat_{i} of observer 1 (eq. 34)")
+        + vector("bound_upper", 12, STATE_UNITS,
+                 "adaptive upper bound of residue {i} (eq. 38; 0 if unmonitored)")
+        + vector("bound_lower", 12, STATE_UNITS,
+                 "adaptive lower bound of residue {i} (eq. 39; 0 if unmonitored)")
         + vector("alpha_hat", 4, "1", "estimated loss of effectiveness of rotor {i} (eq. 42)")
         + vector("alpha_hat_ma", 4, "1", "moving average of alpha_hat {i} (Table 3)")
         + (Var("flag1", "", "residue flag (1 normal, 0 fault)", "Integer", 1),
@@ -180,6 +197,9 @@ class FaultDetector(Component):
     NAME = "detector"
     INPUTS = _IN
     OUTPUTS = _OUT
+    # before the first step the observers sit on the measurement: zero residues and bounds,
+    # no estimate, flags normal, whatever the inputs and parameters
+    INITIAL_DEPENDENCIES = {"*": ()}
 
     @classmethod
     def default_params(cls) -> DetectorParams:

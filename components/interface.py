@@ -26,17 +26,36 @@ in-process engine and the FMUs)::
     s = c.get_state(); c.set_state(s)   # whole internal state, JSON-serializable
 
 ``step`` never changes ``u``.
+
+Dependencies. Outputs change only in ``step`` (and ``reset``): at a communication point no
+output depends on an input set since (no direct feedthrough while stepping, as
+:class:`.instance.Instance` drives it). In initialization ``reset()`` and ``update_outputs()``
+compute them from the parameters and the inputs; ``INITIAL_DEPENDENCIES`` declares on which
+(:func:`initial_dependencies` resolves it; the FMUs' ``ModelStructure/InitialUnknowns`` are
+written from it, and a test perturbs every input and parameter to check it)::
+
+    INITIAL_DEPENDENCIES = {
+        "eta[i]": ("eta0[i]",),                  # element i on element i
+        "thrust": ("alpha[i]", "m_body", "g"),   # every element; a base name: all its elements
+        "omega[1]": ("eta0[2]", "eta_dot0"),     # one element
+        "*": (),                                 # every other output: on nothing
+    }
+
+A key is an output's name, ``base[i]`` or ``base`` (every element of a vector), or ``"*"``; a
+value lists inputs and parameters by name, ``base[i]`` (the element of the output's index),
+``base`` (all elements), or ``"*"`` (every input and parameter). ``None`` (the default)
+declares nothing: every output then depends on everything, the FMI default.
 """
 from __future__ import annotations
 
 import math
 from types import SimpleNamespace
-from typing import Any, NamedTuple, Sequence
+from typing import Any, Mapping, NamedTuple, Sequence
 
 from .errors import InputError
-from .params import check_ranges
+from .params import check_ranges, param_names, split_name
 
-__all__ = ["Var", "vector", "layout", "Component"]
+__all__ = ["Var", "vector", "layout", "Component", "initial_dependencies"]
 
 
 class Var(NamedTuple):
@@ -78,6 +97,8 @@ class Component:
     NAME = "component"
     INPUTS: tuple[Var, ...] = ()
     OUTPUTS: tuple[Var, ...] = ()
+    #: in initialization, what each output depends on (see the module docstring); None: all
+    INITIAL_DEPENDENCIES: Mapping[str, Sequence[str]] | None = None
 
     def __init__(self, params: Any = None):
         self.params = params if params is not None else self.default_params()
@@ -130,3 +151,54 @@ class Component:
 
     def get(self, name: str) -> float:
         return self.y[self.output_index()[name]]
+
+
+def initial_dependencies(cls: type) -> dict[str, tuple[str, ...] | None]:
+    """``{output: (inputs and parameters it depends on in initialization)}`` from
+    ``cls.INITIAL_DEPENDENCIES``, by FMI name, inputs first, each in declaration order; None for
+    every output when the class declares nothing.
+
+    Raises ``ValueError`` naming the class and the entry for an output the declaration does not
+    cover, or a name that is neither an input nor a parameter of the class.
+    """
+    decl = cls.INITIAL_DEPENDENCIES
+    outputs = [v.name for v in cls.OUTPUTS]
+    if decl is None:
+        return {o: None for o in outputs}
+    knowns = [v.name for v in cls.INPUTS] + param_names(cls.default_params())
+    by_base: dict[str, list[str]] = {}
+    for k in knowns:
+        by_base.setdefault(k.split("[", 1)[0], []).append(k)
+    where = f"{cls.__name__}.INITIAL_DEPENDENCIES"
+    for key in decl:
+        base = key[:-3] if key.endswith("[i]") else key.split("[", 1)[0]
+        if key != "*" and key not in outputs and not any(
+                o.split("[", 1)[0] == base for o in outputs):
+            raise ValueError(f"{where}: {key!r} is not an output of {cls.__name__}")
+    out: dict[str, tuple[str, ...] | None] = {}
+    for o in outputs:
+        base, idx = split_name(o)
+        for key in (o, f"{base}[i]" if len(idx) == 1 else None, base if idx else None, "*"):
+            if key is not None and key in decl:
+                break
+        else:
+            raise ValueError(f"{where} does not say what output {o} depends on")
+        found: set[str] = set()
+        for pattern in decl[key]:
+            if pattern == "*":
+                names = knowns
+            elif pattern.endswith("[i]"):
+                if not key.endswith("[i]"):
+                    raise ValueError(f"{where}[{key!r}]: {pattern!r} needs an output key "
+                                     "with [i]")
+                names = [f"{pattern[:-3]}[{idx[0]}]"]
+            elif pattern in knowns:
+                names = [pattern]
+            else:
+                names = by_base.get(pattern, [])
+            if not names or any(n not in knowns for n in names):
+                raise ValueError(f"{where}[{key!r}]: {pattern!r} is not an input or a "
+                                 f"parameter of {cls.__name__}")
+            found.update(names)
+        out[o] = tuple(k for k in knowns if k in found)
+    return out

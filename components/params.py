@@ -21,10 +21,15 @@ __all__ = ["param", "is_number", "param_names", "param_values", "param_meta", "w
            "check_ranges", "range_text", "names_text", "split_name"]
 
 
-def param(default: Any, unit: str, doc: str, lo: float | None = None, hi: float | None = None,
-          lo_open: bool = False, type: str = "Real", tunable: bool = False):
+def param(default: Any, unit: str | tuple, doc: str, lo: float | None = None,
+          hi: float | None = None, lo_open: bool = False, type: str = "Real",
+          tunable: bool = False):
     """A parameter field: default, unit, meaning, allowed closed range [lo, hi] (lo open if
-    ``lo_open``), FMI type, and whether it may change between steps (FMI ``tunable``)."""
+    ``lo_open``), FMI type, and whether it may change between steps (FMI ``tunable``).
+
+    ``unit`` is one unit for every element, or, for a vector or matrix whose elements differ (a
+    gain from one state to another), a tuple of the value's shape holding each element's unit.
+    """
     return field(default=default, metadata={
         "unit": unit, "doc": doc, "lo": lo, "hi": hi, "lo_open": lo_open, "type": type,
         "tunable": tunable})
@@ -79,11 +84,18 @@ def param_values(params: Any) -> dict[str, Any]:
 
 
 def param_meta(params: Any) -> dict[str, dict]:
-    """``{fmi_name: metadata}`` (unit, doc, lo, hi, type, tunable, field) for every value."""
+    """``{fmi_name: metadata}`` (unit, doc, lo, hi, type, tunable, field) for every value; the
+    unit is the element's own where the field gives one per element."""
     out: dict[str, dict] = {}
     for f in dataclasses.fields(params):
-        for n in _flat_names(f.name, getattr(params, f.name)):
-            out[n] = dict(f.metadata, field=f.name)
+        names = _flat_names(f.name, getattr(params, f.name))
+        unit = f.metadata.get("unit", "")
+        units = _flat_values(unit) if isinstance(unit, tuple) else [unit] * len(names)
+        if len(units) != len(names) or _shape(unit) not in ((), _shape(getattr(params, f.name))):
+            raise ValueError(f"parameter {f.name}: {len(units)} units for {len(names)} values "
+                             "(one unit, or one per element in the value's shape)")
+        for n, u in zip(names, units):
+            out[n] = dict(f.metadata, field=f.name, unit=u)
     return out
 
 

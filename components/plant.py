@@ -171,6 +171,16 @@ class Plant(Component):
     NAME = "plant"
     INPUTS = _IN
     OUTPUTS = _OUT
+    # reset(): the state from its initial values, motors at hover thrust m g / 4; outputs():
+    # delivered thrust (1 - alpha) f, speed sqrt(f / k_f), body rates H^-1 eta_dot (eq. 5)
+    INITIAL_DEPENDENCIES = {
+        "eta[i]": ("eta0[i]",), "pos[i]": ("pos0[i]",), "eta_dot[i]": ("eta_dot0[i]",),
+        "vel[i]": ("vel0[i]",),
+        "thrust[i]": ("alpha[i]", "m_body", "m_rotor", "g"),
+        "rotor_speed": ("m_body", "m_rotor", "g", "k_f"),
+        "omega[1]": ("eta0[2]", "eta_dot0[1]", "eta_dot0[3]"),
+        "omega": ("eta0[1]", "eta0[2]", "eta_dot0[2]", "eta_dot0[3]"),
+    }
 
     @classmethod
     def default_params(cls) -> PlantParams:

@@ -102,6 +102,17 @@ class Trajectory(Component):
     NAME = "trajectory"
     INPUTS: tuple = ()
     OUTPUTS = _OUT
+    # reset(): at rest on waypoint 1, the target the one active at t = 0
+    INITIAL_DEPENDENCIES = {
+        "pos_ref[1]": ("waypoint_x[1]",), "pos_ref[2]": ("waypoint_y[1]",),
+        "pos_ref[3]": ("waypoint_z[1]",),
+        "vel_ref": (),
+        "acc_ref[1]": ("waypoint_x", "waypoint_time", "n_waypoints", "omega_n"),
+        "acc_ref[2]": ("waypoint_y", "waypoint_time", "n_waypoints", "omega_n"),
+        "acc_ref[3]": ("waypoint_z", "waypoint_time", "n_waypoints", "omega_n"),
+        "yaw_ref": ("yaw",),
+        "waypoint": ("waypoint_time", "n_waypoints"),
+    }
 
     @classmethod
     def default_params(cls) -> TrajectoryParams:

@@ -10,7 +10,7 @@ import re
 
 from .errors import QuadfdiError
 
-__all__ = ["BASE_UNITS", "base_units", "UnitError"]
+__all__ = ["BASE_UNITS", "base_units", "derived_unit", "UnitError"]
 
 #: the base units, in the order FMI and SSP list their attributes
 BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
@@ -41,6 +41,25 @@ def base_units(unit: str) -> dict[str, int]:
     if pos != len(tokens):
         raise UnitError(f"unit {unit!r}: unexpected {tokens[pos]!r}")
     return {k: v for k, v in dims.items() if v}
+
+
+def derived_unit(*factors: tuple[str, int]) -> str:
+    """The unit of a product of powers of units, written in base units: ``derived_unit(("m/s",
+    1), ("s", -1), ("rad", -1))`` -> ``"m/(s2.rad)"``; ``"1"`` for a dimensionless result.
+
+    For quantities whose unit follows from others, e.g. a gain from state j to the derivative of
+    state i, (unit of x_i) / (s (unit of x_j)).
+    """
+    dims: dict[str, int] = {}
+    for unit, power in factors:
+        dims = _add(dims, base_units(unit), power)
+    up = [k + (str(dims[k]) if dims[k] > 1 else "") for k in BASE_UNITS if dims.get(k, 0) > 0]
+    down = [k + (str(-dims[k]) if dims[k] < -1 else "") for k in BASE_UNITS
+            if dims.get(k, 0) < 0]
+    text = ".".join(up) or "1"
+    if down:
+        text += "/" + (down[0] if len(down) == 1 else "(" + ".".join(down) + ")")
+    return text
 
 
 def _tokens(unit: str) -> list[str]:

@@ -67,6 +67,11 @@ class Wind(Component):
     NAME = "wind"
     INPUTS: tuple = ()
     OUTPUTS = _OUT
+    # reset(): t = 0, where no gust has begun (g(0) = 0), turbulence drawn from the seed
+    INITIAL_DEPENDENCIES = {
+        "wind_force[i]": ("force_mean[i]", "turbulence_force", "seed"),
+        "wind_moment[i]": ("moment_mean[i]",),
+    }
 
     @classmethod
     def default_params(cls) -> WindParams:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from xml.etree import ElementTree as ET
 
 import pytest
 from lxml import etree
@@ -83,8 +84,25 @@ def test_ssd_binds_each_component_to_its_set_and_keeps_the_step_annotation():
         (DEFAULT_SYSTEM / "SystemStructure.ssd").read_text()
     detector = load_ssv(DEFAULT_SYSTEM / "detector.ssv")
     kinds = {p.name: (p.type, p.unit) for p in detector.parameters}
-    assert kinds["L[3,7]"] == ("Real", "1/s") and kinds["monitor[1]"] == ("Integer", "")
-    assert kinds["Xi[1,1]"] == ("Real", "") and kinds["mass"] == ("Real", "kg")
+    # L[i,j] in (unit of x_i) / (s unit of x_j): psi from the phi rate error is dimensionless
+    assert kinds["L[3,7]"] == ("Real", "1") and kinds["L[3,3]"] == ("Real", "1/s")
+    assert kinds["monitor[1]"] == ("Integer", "")
+    # Xi in N.s / (x_i x_j) (eq. 42 with rho_alpha in 1/(N.s)); it had no unit before
+    assert kinds["Xi[1,1]"] == ("Real", "kg.m/(s.rad2)") and kinds["mass"] == ("Real", "kg")
+    assert kinds["K_u3[4]"] == ("Real", "m") and kinds["K_l3[7]"] == ("Real", "rad/s")
+
+
+def test_ssd_carries_omsimulators_fixed_step_master_beside_osps():
+    """OMSimulator imports a system only with its own annotation on the system (without it:
+    ``[NewSystem] internal error``); its step is libcosim's."""
+    ns = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+          "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+          "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"}
+    root = ET.parse(DEFAULT_SYSTEM / "SystemStructure.ssd").getroot()
+    master = root.findall("ssd:System/ssd:Annotations/ssc:Annotation[@type='org.openmodelica']"
+                          "/oms:Annotations/oms:SimulationInformation/oms:FixedStepMaster", ns)
+    assert len(master) == 1
+    assert float(master[0].get("stepSize")) == load_ssd(DEFAULT_SYSTEM).experiment.step_size
 
 
 def test_applying_the_bindings_gives_the_defaults(tmp_path):
