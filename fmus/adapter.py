@@ -164,7 +164,11 @@ class ComponentSlave(Fmi2Slave):
         return set_param
 
     def variable_metadata(self) -> dict[str, dict]:
-        """``{FMI name: {unit, min, max, start, description}}`` for the post-build step."""
+        """``{FMI name: {unit, min, max, start, description}}`` for the post-build step; an
+        output also has ``initial_dependencies`` (the inputs and parameters it depends on in
+        Initialization Mode, or None for all of them) from the component's declaration."""
+        interface = importlib.import_module(f"{self.components_package}.interface")
+        depends = interface.initial_dependencies(self._cls)
         out: dict[str, dict] = {}
         for v in self._cls.INPUTS:
             out[v.name] = {"unit": v.unit or None, "start": v.start, "description": v.description}
@@ -172,7 +176,8 @@ class ComponentSlave(Fmi2Slave):
                 out[v.name].update(min=v.lo if math.isfinite(v.lo) else None,
                                    max=v.hi if math.isfinite(v.hi) else None)
         for v in self._cls.OUTPUTS:
-            out[v.name] = {"unit": v.unit or None, "description": v.description}
+            out[v.name] = {"unit": v.unit or None, "description": v.description,
+                           "initial_dependencies": depends[v.name]}
         for name, meta in self._inst.meta.items():
             out[name] = {"unit": meta.get("unit") or None, "min": meta.get("lo"),
                          "max": meta.get("hi"), "start": self._inst.values[name],

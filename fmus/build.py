@@ -10,8 +10,13 @@ component.
     quadfdi_fmu_<tag>/              fmus/adapter.py and fmus/pythonfmu07.py: the FMI adapter
     quadfdi_components_<tag>/       a copy of components/*.py
     quadfdi_fmu.json                the two package names, the component, the build's digest
-    requirements.txt                the third-party packages the component imports
+    quadfdi_python.txt              the Python the build ran on (for the native layer)
+    requirements.txt                the third-party packages the component imports (none)
     pythonfmu/                      pythonfmu's Python side (added by its builder)
+
+and in ``binaries/linux64/`` the native layer (:mod:`.native`) as ``<ModelIdentifier>.so``,
+beside pythonfmu's own binary renamed ``libpythonfmu-export.so`` (or, without a C compiler,
+pythonfmu's binary alone, with a warning).
 
 ``<tag>`` is ``<name>_<digest>``, the digest covering everything shipped, so neither another FMU
 (of this build or another), nor a host that imported ``quadfdi`` or a ``components`` package,
@@ -19,7 +24,7 @@ can shadow an FMU's code. The digest also tells a built FMU from a stale one (:f
 Each FMU is built by pythonfmu's ``FmuBuilder`` in a child process (the builder changes
 ``sys.path`` and ``sys.modules``), with the flags of ``pythonfmu build --no-variable-step
 --handle-state --serialize-state``, and then completed by :func:`.model_description.finish_fmu`
-(units, exact start values, ranges, model structure).
+(units, exact start values, ranges, the model structure the components declare).
 """
 from __future__ import annotations
 
@@ -42,7 +47,9 @@ from xml.etree import ElementTree as ET
 
 from ..components import component_class, component_names
 from ..components.errors import QuadfdiError
-from .wrapper import wrapper_module, wrapper_source
+from ..components.params import names_text
+from . import native
+from .wrapper import class_name, wrapper_module, wrapper_source
 
 __all__ = ["FMU_NAMES", "BuildError", "default_fmu_dir", "fmu_digest", "stale_fmus",
            "ensure_fmus", "build_fmus", "validate_fmus", "create_command_parser",
@@ -157,13 +164,17 @@ def _contents(name: str) -> dict:
     reqs = _third_party(name, wrapper)
     requirements = ("\n".join(reqs) + "\n") if reqs else \
         f"# the {name} FMU imports only the Python standard library\n"
+    record = native.python_record()
+    # the native layer is shipped only where a C compiler is: one appearing makes FMUs stale
+    layer = native.SOURCE.read_bytes() if native.compiler() else b"no compiler"
     digest = hashlib.sha256()
     digest.update(b"wrapper\0" + wrapper.encode() + b"\0")
     for p in [*(_HERE / f for f in _ADAPTER_FILES), *comp_files]:
         digest.update(p.name.encode() + b"\0" + p.read_bytes() + b"\0")
-    digest.update(f"pythonfmu {pythonfmu.__version__}\0{requirements}".encode())
+    digest.update(f"pythonfmu {pythonfmu.__version__}\0{requirements}\0{record}\0".encode())
+    digest.update(b"native\0" + layer)
     return {"wrapper": wrapper, "components": comp_files, "requirements": requirements,
-            "digest": digest.hexdigest(), "pythonfmu": pythonfmu.__version__}
+            "record": record, "digest": digest.hexdigest(), "pythonfmu": pythonfmu.__version__}
 
 
 def fmu_digest(name: str) -> str:
@@ -188,7 +199,7 @@ def stale_fmus(folder: str | os.PathLike, names: Iterable[str] | None = None) ->
             if _built_digest(folder / f"{n}.fmu") != fmu_digest(n)]
 
 
-def _stage(name: str, root: Path) -> Path:
+def _stage(name: str, root: Path, layer: Path | None) -> Path:
     """The folder from which ``name``'s FMU is built: wrapper, adapter, components, names."""
     c = _contents(name)
     tag = f"{name}_{c['digest'][:10]}"
@@ -199,6 +210,8 @@ def _stage(name: str, root: Path) -> Path:
         "digest": c["digest"],
         "guid": str(uuid.uuid5(uuid.NAMESPACE_URL, f"quadfdi-fmu:{c['digest']}")),
         "pythonfmu": c["pythonfmu"],
+        # which Linux binary the host loads: the project's layer, or pythonfmu's (Python hosts)
+        "native": "quadfdi" if layer is not None else "pythonfmu",
     }
     stage = root / name
     stage.mkdir(parents=True)
@@ -214,11 +227,13 @@ def _stage(name: str, root: Path) -> Path:
         shutil.copy2(p, pkg / p.name)
     (stage / _NAMES_FILE).write_text(json.dumps(names, indent=2) + "\n")
     (stage / "requirements.txt").write_text(c["requirements"])
+    (stage / native.RECORD).write_text(c["record"])
     return stage
 
 
-def _build_staged(stage: Path, dest: Path) -> None:
-    """In a child process: pythonfmu's builder on a staged folder, then the post-build step."""
+def _build_staged(stage: Path, dest: Path, layer: Path | None) -> None:
+    """In a child process: pythonfmu's builder on a staged folder, then the post-build steps
+    (model description, native layer)."""
     from pythonfmu.builder import FmuBuilder, get_model_class
 
     from .model_description import finish_fmu
@@ -230,15 +245,18 @@ def _build_staged(stage: Path, dest: Path) -> None:
     slave = get_model_class(script)(instance_name="quadfdi-build", resources=str(stage))
     finish_fmu(dest, slave.variable_metadata(), description=slave.description,
                guid=names["guid"])
+    if layer is not None:
+        native.install_layer(dest, class_name(names["component"]), layer)
 
 
-def _build_one(name: str, out: Path, stage: Path) -> Path:
+def _build_one(name: str, out: Path, stage: Path, layer: Path | None) -> Path:
     final = out / f"{name}.fmu"
     partial = out / f".{name}.partial.fmu"
     partial.unlink(missing_ok=True)
     env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
     proc = subprocess.run(
-        [sys.executable, "-m", "quadfdi.fmus.build", "--staged", str(stage), str(partial)],
+        [sys.executable, "-m", "quadfdi.fmus.build", "--staged", str(stage), str(partial),
+         *([str(layer)] if layer is not None else [])],
         cwd=stage, env=env, capture_output=True, text=True)
     if proc.returncode != 0 or not partial.exists():
         partial.unlink(missing_ok=True)
@@ -266,9 +284,10 @@ def build_fmus(out_dir: str | os.PathLike | None = None,
     with tempfile.TemporaryDirectory(prefix="quadfdi_fmus_") as tmp:
         # staging parses the components with ast: in this thread only (CPython 3.11's ast
         # constructor is not thread-safe: "AST constructor recursion depth mismatch")
-        stages = [_stage(n, Path(tmp)) for n in names]
+        layer = native.build_layer(Path(tmp))
+        stages = [_stage(n, Path(tmp), layer) for n in names]
         with ThreadPoolExecutor(max_workers=max(1, min(len(names), os.cpu_count() or 1))) as ex:
-            futures = [ex.submit(_build_one, n, out, st) for n, st in zip(names, stages)]
+            futures = [ex.submit(_build_one, n, out, st, layer) for n, st in zip(names, stages)]
             return [f.result() for f in futures]
 
 
@@ -378,11 +397,11 @@ def validate_command(args) -> int:
 
 def _child(argv: Sequence[str]) -> int:
     """``python -m quadfdi.fmus.build --staged STAGE FMU``: the build's own child process."""
-    if len(argv) != 3 or argv[0] != "--staged":
+    if len(argv) not in (3, 4) or argv[0] != "--staged":
         print("usage: quadfdi build (this module is the FMU build's child process)",
               file=sys.stderr)
         return 2
-    _build_staged(Path(argv[1]), Path(argv[2]))
+    _build_staged(Path(argv[1]), Path(argv[2]), Path(argv[3]) if len(argv) == 4 else None)
     return 0
 
 

@@ -4,7 +4,9 @@ pythonfmu writes no ``unit`` attributes, no ``UnitDefinitions``, no ``InitialUnk
 16-digit start values (not always the double they came from). :func:`finish_fmu` rewrites the
 file inside the FMU with, per variable, the unit, exact start values (``repr``) and the allowed
 range (``min``/``max``), plus the unit definitions (SI base-unit exponents, :func:`base_units`),
-the default experiment and the model structure.
+the default experiment and the model structure: no output depends on an input at a
+communication point, and in Initialization Mode each depends on what its component declares
+(``Component.INITIAL_DEPENDENCIES``).
 """
 from __future__ import annotations
 
@@ -39,6 +41,7 @@ def _rewrite(root: ET.Element, variables: dict[str, dict], description: str, gui
     units: set[str] = set()
     outputs: list[int] = []
     mv = root.find("ModelVariables")
+    index_of = {sv.get("name"): i for i, sv in enumerate(mv.findall("ScalarVariable"), start=1)}
     for index, sv in enumerate(mv.findall("ScalarVariable"), start=1):
         name = sv.get("name")
         try:
@@ -82,14 +85,22 @@ def _rewrite(root: ET.Element, variables: dict[str, dict], description: str, gui
     for child in list(ms):
         ms.remove(child)
     if outputs:
-        # outputs change only in fmi2DoStep: no direct feedthrough at communication points
+        # outputs change only in fmi2DoStep (components.instance): no direct feedthrough at
+        # communication points
         out_el = ET.SubElement(ms, "Outputs")
         for i in outputs:
             ET.SubElement(out_el, "Unknown", index=str(i), dependencies="")
-        # initial="calculated": computed in Initialization Mode from all inputs and parameters
+        # initial="calculated": computed in Initialization Mode from what the component
+        # declares (inputs and parameters, the knowns there); no attribute: from all of them
+        names = {i: n for n, i in index_of.items()}
         init_el = ET.SubElement(ms, "InitialUnknowns")
         for i in outputs:
-            ET.SubElement(init_el, "Unknown", index=str(i))
+            deps = variables[names[i]].get("initial_dependencies")
+            attrs = {"index": str(i)}
+            if deps is not None:
+                attrs["dependencies"] = " ".join(str(k) for k in sorted(index_of[d]
+                                                                         for d in deps))
+            ET.SubElement(init_el, "Unknown", attrs)
 
 
 def finish_fmu(fmu: Path, variables: dict[str, dict], *, description: str, guid: str) -> None:

@@ -17,7 +17,7 @@ import pytest
 from fmpy.validation import validate_fmu
 
 import fmu_cases
-from fmu_driver import DISCARD, FATAL, OK, Fmu, run
+from fmu_driver import ERROR, OK, Fmu, run
 
 from quadfdi.components import component_class
 from quadfdi.components.params import param_meta, param_values
@@ -27,7 +27,6 @@ from quadfdi.components.units import UnitError, base_units
 pytestmark = [pytest.mark.integration]
 
 HERE = Path(__file__).resolve().parent
-ERROR = 3
 
 
 def _md(path: Path) -> ET.Element:
@@ -123,10 +122,11 @@ def test_fmu_carries_its_own_uniquely_named_code(fmus, name):
     for p in (HERE.parent / "components").glob("*.py"):
         assert f"resources/{names['components']}/{p.name}" in files
     assert not any(f.startswith(("resources/components/", "resources/quadfdi/")) for f in files)
-    if name == "controller":
-        assert requirements.splitlines() == ["numpy>=1.24"]
-    else:
-        assert requirements.startswith("#") and len(requirements.splitlines()) == 1
+    # self-contained: the host's Python needs only its standard library (the controller needed
+    # numpy for its mixer inverse until that became an exact pure-Python one)
+    assert requirements.startswith("#") and len(requirements.splitlines()) == 1
+    for f in ("__init__.py", "fmi2slave.py", "enums.py", "variables.py"):
+        assert f"resources/pythonfmu/{f}" in files
 
 
 # --- running ----------------------------------------------------------------------------------
@@ -192,11 +192,12 @@ def test_a_bad_parameter_stops_initialization_with_its_name_value_and_range(
         unzipped, name, parameters, words):
     fmu = Fmu(unzipped[name], f"bad_{name}")
     status = fmu.initialize(parameters, {})
-    # pythonfmu 0.7 turns every Python exception into fmi2Fatal; the message has fmi2Error status
-    assert status == FATAL
+    # fmi2Error, as FMI 2.0 asks (pythonfmu 0.7 alone returned fmi2Fatal for the exception; the
+    # native layer returns the status of the message the FMU's code logged first)
+    assert status == ERROR
     errors = [m for s, _, m in fmu.log if s == ERROR]
     assert len(errors) == 1 and all(w in errors[0] for w in words), fmu.log
-    fmu.free()  # safe: quadfdi_fmu_support balances pythonfmu's double release
+    fmu.free()  # safe: fmus/pythonfmu07.py balances pythonfmu's double release
 
 
 def _plant_ready(unzipped, name="plant_inputs"):
@@ -220,8 +221,9 @@ def test_a_bad_input_or_step_is_refused_without_advancing(unzipped, inputs, dt, 
     before = fmu.get(fmu.outputs)
     good = {n: (0.0 if n.startswith(("alpha", "wind")) else 2.0) for n in inputs}
     fmu.set(inputs)
-    # fmi2Discard: the only non-fatal failure pythonfmu 0.7 can return
-    assert fmu.step(0.0, dt) == DISCARD
+    # fmi2Error: "the communication step could not be carried out at all" (FMI 2.0; pythonfmu
+    # 0.7 alone returned fmi2Discard, a step computed only in part)
+    assert fmu.step(0.0, dt) == ERROR
     assert [m for s, _, m in fmu.log if s == ERROR] == [words]
     assert fmu.get(fmu.outputs) == before
     fmu.set(good)
@@ -232,9 +234,12 @@ def test_a_bad_input_or_step_is_refused_without_advancing(unzipped, inputs, dt, 
     fmu.free()
 
 
-def test_a_fixed_parameter_set_while_stepping_is_ignored_and_reported(unzipped):
+def test_a_fixed_parameter_set_while_stepping_is_refused_and_reported(unzipped):
     fmu = _plant_ready(unzipped, "plant_fixed")
-    fmu.set({"m_body": 0.9})
+    # fmi2Error, like the in-process slave's error (it was fmi2OK with an error message: a run
+    # through fmpy went on with the value silently ignored)
+    with pytest.raises(Exception, match="fmi2SetReal failed with status 3"):
+        fmu.set({"m_body": 0.9})
     assert fmu.get(["m_body"]) == [0.68]
     assert any("plant.m_body is fixed" in m and "0.9 ignored" in m
                for s, _, m in fmu.log if s == ERROR)
@@ -287,12 +292,12 @@ def test_a_foreign_or_corrupt_state_is_refused(unzipped):
     assert wind.initialize({}, {}) == OK
     blob = wind.slave.serializeFMUstate(wind.slave.getFMUstate())
     state = plant.slave.deSerializeFMUstate(blob)
-    with pytest.raises(Exception, match="fatal"):
+    with pytest.raises(Exception, match="status 3"):  # fmi2Error, was fmi2Fatal
         plant.slave.setFMUstate(state)
     assert any("not a plant FMU state" in m for s, _, m in plant.log if s == ERROR)
     plant.free()
     plant = _plant_ready(unzipped, "plant_corrupt")
-    with pytest.raises(Exception, match="fatal"):
+    with pytest.raises(Exception, match="status 3"):
         plant.slave.setFMUstate(plant.slave.deSerializeFMUstate(b"{not json"))
     assert any("serialized state is not valid JSON" in m for s, _, m in plant.log if s == ERROR)
     plant.free()
@@ -303,12 +308,12 @@ def test_a_foreign_or_corrupt_state_is_refused(unzipped):
 _STRESS = r"""
 import json, sys
 sys.path.insert(0, sys.argv[1])
-from fmu_driver import Fmu, run, FATAL
+from fmu_driver import Fmu, run, ERROR
 plant = sys.argv[2]
 for i in range(40):                 # findClass releases the module namespace once each time
     f = Fmu(plant, f"again{i}"); assert f.initialize({}, {}) == 0; f.free()
 for i in range(20):                 # a Python exception makes pythonfmu release three objects twice
-    f = Fmu(plant, f"bad{i}"); assert f.initialize({"m_body": -1.0}, {}) == FATAL; f.free()
+    f = Fmu(plant, f"bad{i}"); assert f.initialize({"m_body": -1.0}, {}) == ERROR; f.free()
 inputs = json.loads(sys.argv[3])
 print(json.dumps(run(plant, {}, inputs, 50, 0.001)))
 """
