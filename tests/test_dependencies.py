@@ -199,3 +199,30 @@ def test_detector_elements_carry_their_states_units(fmus):
     assert units["L[10,2]"] == "m/(s2.rad)" == derived_unit(("m/s", 1), ("s", -1), ("rad", -1))
     assert base_units(units["Xi[7,7]"]) == {"kg": 1, "m": 1, "s": 1, "rad": -2}
     assert base_units(units["Xi[10,10]"]) == {"kg": 1, "s": 1, "m": -1}
+
+
+@pytest.mark.integration
+def test_validate_reports_units_structure_and_the_native_layer(fmus, capsys):
+    from quadfdi.orchestrator.cli import main
+    assert main(["validate", str(fmus["plant"]), str(fmus["detector"])]) == 0
+    out = capsys.readouterr().out
+    assert "units: 448 of 448 Real variables" in out  # the detector: 204 had none
+    assert "eta[i] <- no input; parameters eta0[i]" in out
+    assert "thrust[i] <- inputs alpha[i]; parameters m_body, m_rotor, g" in out
+    assert "fault, rotor <- nothing" in out
+    assert "outputs at communication points: 23 depend on no input" in out
+    assert out.count("linux64: the native layer") == 2
+
+
+@pytest.mark.integration
+def test_validate_refuses_a_real_without_unit(fmus, tmp_path, capsys):
+    from quadfdi.orchestrator.cli import main
+    bad = tmp_path / "wind.fmu"
+    with zipfile.ZipFile(fmus["wind"]) as src, zipfile.ZipFile(bad, "w") as dst:
+        for info in src.infolist():
+            data = src.read(info.filename)
+            if info.filename == "modelDescription.xml":
+                data = data.replace(b'<Real unit="N.m"', b'<Real', 1)
+            dst.writestr(info, data)
+    assert main(["validate", str(bad)]) == 2
+    assert "Real variable wind_moment[1] has no unit" in capsys.readouterr().out
