@@ -25,7 +25,8 @@ test: $(STAMP) fmus
 	$(PY) -m pytest
 
 # make fmus: one FMI 2.0 co-simulation FMU per registered component in build/fmus/; quadfdi build
-# rebuilds only those whose sources (components/, fmus/) changed.
+# rebuilds only those whose sources (components/, fmus/) changed. The system's C compiler ($CC,
+# cc, gcc or clang) builds their native layer (fmus/native/); without one, a warning.
 fmus: $(STAMP)
 	$(QUADFDI) build --out build/fmus
 

@@ -1,8 +1,10 @@
 """The components as FMI 2.0 co-simulation FMUs (pythonfmu): build and validation.
 
 :func:`build_fmus`, :func:`ensure_fmus` and :func:`validate_fmus` (see :mod:`.build`);
-:mod:`.adapter` is the FMI adapter each FMU ships (with :mod:`.pythonfmu07`, the native layer's
-workarounds) and :mod:`.wrapper` the one template of the module pythonfmu loads.
+:mod:`.adapter` is the FMI adapter each FMU ships (with :mod:`.pythonfmu07`, the workarounds for
+pythonfmu's native layer), :mod:`.wrapper` the one template of the module pythonfmu loads, and
+:mod:`.native` builds the FMUs' own Linux binary (``native/quadfdi_fmi2.c``: loads a Python
+for hosts that have none, forwards to pythonfmu's binary).
 """
 from __future__ import annotations
 

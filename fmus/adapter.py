@@ -23,9 +23,11 @@ state machine the in-process engine runs; FMI calls map onto it::
     fmi2GetFMUstate / Set       -> get_state / set_state
 
 Status codes: see :mod:`.pythonfmu07`. A bad parameter or FMU state logs its message (variable,
-value, allowed range) with fmi2Error status and raises (fmi2Fatal); a bad input or step size
-logs with fmi2Error status and returns fmi2Discard without advancing. Messages reach the host's
-logger only if it instantiated with loggingOn.
+value, allowed range) with fmi2Error status and raises (pythonfmu: fmi2Fatal); a bad input or
+step size logs with fmi2Error status and returns False without advancing (pythonfmu:
+fmi2Discard); a fixed parameter set while stepping logs with fmi2Error status and is ignored.
+The native layer returns fmi2Error for each of these. Messages reach the host's logger only if
+it instantiated with loggingOn.
 """
 from __future__ import annotations
 

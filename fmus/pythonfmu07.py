@@ -11,7 +11,9 @@ pythonfmu 0.7 (the only version these are written for: :data:`SUPPORTED`, checke
   that failed touches freed memory. :func:`guarded` balances it for every callback;
 * it turns any Python exception into fmi2Fatal and a ``False`` from ``do_step`` into fmi2Discard:
   it cannot return fmi2Error. :func:`guarded` logs the message first, with fmi2Error status for
-  the project's own errors and fmi2Fatal for anything else.
+  the project's own errors and fmi2Fatal for anything else; the FMUs' native layer
+  (``fmus/native/quadfdi_fmi2.c``) returns fmi2Error for a call whose first such message has
+  fmi2Error status.
 
 With a native layer that does not release twice, the cost is one leaked instance per failure and
 a namespace that lives until the process ends, as it would anyway.

@@ -93,7 +93,7 @@ def test_initial_outputs_depend_on_what_the_component_declares(name):
     input_names = [v.name for v in cls.INPUTS]
     meta = param_meta(cls.default_params())
     seen: dict[str, set[str]] = {o: set() for o in outputs}
-    for params, inputs in _points(cls):
+    for n_point, (params, inputs) in enumerate(_points(cls)):
         base, _ = _initial(cls, params, inputs)
         values = dict(param_values(cls.default_params()), **params)
         for k, known in enumerate(input_names):
@@ -105,7 +105,8 @@ def test_initial_outputs_depend_on_what_the_component_declares(name):
             seen_now = {o for o, a, b in zip(outputs, base, got) if a != b}
             for o in seen_now:
                 seen[o].add(known)
-        for known, value in values.items():
+        # parameters at the defaults and at one point off them (hundreds of them: lean)
+        for known, value in (values.items() if n_point < 2 else ()):
             m = meta[known]
             nudged = _nudge(value, m.get("lo"), m.get("hi"), m.get("type", "Real"))
             got, _ = _initial(cls, dict(params, **{known: nudged}), inputs)

@@ -191,7 +191,10 @@ def test_a_failed_step_names_the_slave_and_time(system, tmp_path):
     with pytest.raises(SlaveError) as e:
         run_libcosim(folder, path)
     assert e.value.slave == "plant" and e.value.time == pytest.approx(0.01)
-    assert "Step not complete" in e.value.message
+    # the FMU returns fmi2Error (it was fmi2Discard, which libcosim reported as "Step not
+    # complete"): libcosim now passes on the FMU's own message
+    assert "Model error: input plant.alpha[2] = 1.5 is not allowed: within [0, 1]" in \
+        e.value.message
 
 
 def test_an_unknown_variable_is_refused_before_libcosim_sees_it(system, tmp_path):

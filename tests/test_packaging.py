@@ -13,6 +13,7 @@ import os
 import subprocess
 import sys
 import sysconfig
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -74,6 +75,9 @@ def test_run_a_shipped_scenario_from_an_unrelated_folder(installed):
     # the FMUs were built into the user's cache, not into the installed package
     assert sorted(p.name for p in (tmp / "cache" / "quadfdi" / "fmus").glob("*.fmu")) == \
         sorted(f"{n}.fmu" for n in component_names())
+    # with their native layer: its C source is package data
+    with zipfile.ZipFile(tmp / "cache" / "quadfdi" / "fmus" / "plant.fmu") as zf:
+        assert "binaries/linux64/libpythonfmu-export.so" in zf.namelist()
 
 
 def test_sweep_the_small_example_from_an_unrelated_folder(installed):
