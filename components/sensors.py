@@ -128,6 +128,9 @@ class Sensors(Component):
     INPUTS = _IN
     OUTPUTS = _OUT
     PROFILES = PROFILES
+    # before the first step: the truth plus the bias and the drift's first draw
+    INITIAL_DEPENDENCIES = {f"{g}[i]": (f"true_{g}[i]", f"bias_{g}[i]", f"drift_sigma_{g}[i]",
+                                        "scale", "seed") for g, _ in GROUPS}
 
     @classmethod
     def default_params(cls) -> SensorParams:

@@ -2,7 +2,7 @@
 component.
 
     quadfdi build [--out DIR] [--force] [NAME ...]      (build what is missing or stale)
-    quadfdi validate FMU ...
+    quadfdi validate FMU ...                            (problems, else units and structure)
 
 ``<out>/<name>.fmu`` (the SSD's ``resources/<name>.fmu``) carries in ``resources/``::
 
@@ -10,8 +10,13 @@ component.
     quadfdi_fmu_<tag>/              fmus/adapter.py and fmus/pythonfmu07.py: the FMI adapter
     quadfdi_components_<tag>/       a copy of components/*.py
     quadfdi_fmu.json                the two package names, the component, the build's digest
-    requirements.txt                the third-party packages the component imports
+    quadfdi_python.txt              the Python the build ran on (for the native layer)
+    requirements.txt                the third-party packages the component imports (none)
     pythonfmu/                      pythonfmu's Python side (added by its builder)
+
+and in ``binaries/linux64/`` the native layer (:mod:`.native`) as ``<ModelIdentifier>.so``,
+beside pythonfmu's own binary renamed ``libpythonfmu-export.so`` (or, without a C compiler,
+pythonfmu's binary alone, with a warning).
 
 ``<tag>`` is ``<name>_<digest>``, the digest covering everything shipped, so neither another FMU
 (of this build or another), nor a host that imported ``quadfdi`` or a ``components`` package,
@@ -19,7 +24,7 @@ can shadow an FMU's code. The digest also tells a built FMU from a stale one (:f
 Each FMU is built by pythonfmu's ``FmuBuilder`` in a child process (the builder changes
 ``sys.path`` and ``sys.modules``), with the flags of ``pythonfmu build --no-variable-step
 --handle-state --serialize-state``, and then completed by :func:`.model_description.finish_fmu`
-(units, exact start values, ranges, model structure).
+(units, exact start values, ranges, the model structure the components declare).
 """
 from __future__ import annotations
 
@@ -42,10 +47,11 @@ from xml.etree import ElementTree as ET
 
 from ..components import component_class, component_names
 from ..components.errors import QuadfdiError
-from .wrapper import wrapper_module, wrapper_source
+from . import native
+from .wrapper import class_name, wrapper_module, wrapper_source
 
 __all__ = ["FMU_NAMES", "BuildError", "default_fmu_dir", "fmu_digest", "stale_fmus",
-           "ensure_fmus", "build_fmus", "validate_fmus", "create_command_parser",
+           "ensure_fmus", "build_fmus", "validate_fmus", "describe_fmu", "create_command_parser",
            "create_validate_parser"]
 
 #: the components that become FMUs: every registered one, in SSD order
@@ -157,13 +163,17 @@ def _contents(name: str) -> dict:
     reqs = _third_party(name, wrapper)
     requirements = ("\n".join(reqs) + "\n") if reqs else \
         f"# the {name} FMU imports only the Python standard library\n"
+    record = native.python_record()
+    # the native layer is shipped only where a C compiler is: one appearing makes FMUs stale
+    layer = native.SOURCE.read_bytes() if native.compiler() else b"no compiler"
     digest = hashlib.sha256()
     digest.update(b"wrapper\0" + wrapper.encode() + b"\0")
     for p in [*(_HERE / f for f in _ADAPTER_FILES), *comp_files]:
         digest.update(p.name.encode() + b"\0" + p.read_bytes() + b"\0")
-    digest.update(f"pythonfmu {pythonfmu.__version__}\0{requirements}".encode())
+    digest.update(f"pythonfmu {pythonfmu.__version__}\0{requirements}\0{record}\0".encode())
+    digest.update(b"native\0" + layer)
     return {"wrapper": wrapper, "components": comp_files, "requirements": requirements,
-            "digest": digest.hexdigest(), "pythonfmu": pythonfmu.__version__}
+            "record": record, "digest": digest.hexdigest(), "pythonfmu": pythonfmu.__version__}
 
 
 def fmu_digest(name: str) -> str:
@@ -188,7 +198,7 @@ def stale_fmus(folder: str | os.PathLike, names: Iterable[str] | None = None) ->
             if _built_digest(folder / f"{n}.fmu") != fmu_digest(n)]
 
 
-def _stage(name: str, root: Path) -> Path:
+def _stage(name: str, root: Path, layer: Path | None) -> Path:
     """The folder from which ``name``'s FMU is built: wrapper, adapter, components, names."""
     c = _contents(name)
     tag = f"{name}_{c['digest'][:10]}"
@@ -199,6 +209,8 @@ def _stage(name: str, root: Path) -> Path:
         "digest": c["digest"],
         "guid": str(uuid.uuid5(uuid.NAMESPACE_URL, f"quadfdi-fmu:{c['digest']}")),
         "pythonfmu": c["pythonfmu"],
+        # which Linux binary the host loads: the project's layer, or pythonfmu's (Python hosts)
+        "native": "quadfdi" if layer is not None else "pythonfmu",
     }
     stage = root / name
     stage.mkdir(parents=True)
@@ -214,11 +226,13 @@ def _stage(name: str, root: Path) -> Path:
         shutil.copy2(p, pkg / p.name)
     (stage / _NAMES_FILE).write_text(json.dumps(names, indent=2) + "\n")
     (stage / "requirements.txt").write_text(c["requirements"])
+    (stage / native.RECORD).write_text(c["record"])
     return stage
 
 
-def _build_staged(stage: Path, dest: Path) -> None:
-    """In a child process: pythonfmu's builder on a staged folder, then the post-build step."""
+def _build_staged(stage: Path, dest: Path, layer: Path | None) -> None:
+    """In a child process: pythonfmu's builder on a staged folder, then the post-build steps
+    (model description, native layer)."""
     from pythonfmu.builder import FmuBuilder, get_model_class
 
     from .model_description import finish_fmu
@@ -230,15 +244,18 @@ def _build_staged(stage: Path, dest: Path) -> None:
     slave = get_model_class(script)(instance_name="quadfdi-build", resources=str(stage))
     finish_fmu(dest, slave.variable_metadata(), description=slave.description,
                guid=names["guid"])
+    if layer is not None:
+        native.install_layer(dest, class_name(names["component"]), layer)
 
 
-def _build_one(name: str, out: Path, stage: Path) -> Path:
+def _build_one(name: str, out: Path, stage: Path, layer: Path | None) -> Path:
     final = out / f"{name}.fmu"
     partial = out / f".{name}.partial.fmu"
     partial.unlink(missing_ok=True)
     env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
     proc = subprocess.run(
-        [sys.executable, "-m", "quadfdi.fmus.build", "--staged", str(stage), str(partial)],
+        [sys.executable, "-m", "quadfdi.fmus.build", "--staged", str(stage), str(partial),
+         *([str(layer)] if layer is not None else [])],
         cwd=stage, env=env, capture_output=True, text=True)
     if proc.returncode != 0 or not partial.exists():
         partial.unlink(missing_ok=True)
@@ -266,9 +283,10 @@ def build_fmus(out_dir: str | os.PathLike | None = None,
     with tempfile.TemporaryDirectory(prefix="quadfdi_fmus_") as tmp:
         # staging parses the components with ast: in this thread only (CPython 3.11's ast
         # constructor is not thread-safe: "AST constructor recursion depth mismatch")
-        stages = [_stage(n, Path(tmp)) for n in names]
+        layer = native.build_layer(Path(tmp))
+        stages = [_stage(n, Path(tmp), layer) for n in names]
         with ThreadPoolExecutor(max_workers=max(1, min(len(names), os.cpu_count() or 1))) as ex:
-            futures = [ex.submit(_build_one, n, out, st) for n, st in zip(names, stages)]
+            futures = [ex.submit(_build_one, n, out, st, layer) for n, st in zip(names, stages)]
             return [f.result() for f in futures]
 
 
@@ -312,7 +330,66 @@ def _package_problems(path: Path) -> list[str]:
         for shadowable in ("components", "quadfdi", "fmus"):
             if shadowable in top:
                 problems.append(f"resources/{shadowable}/ can be shadowed by a host package")
+        svs = root.find("ModelVariables").findall("ScalarVariable")
+        problems += [f"Real variable {sv.get('name')} has no unit" for sv in svs
+                     if sv[0].tag == "Real" and not sv[0].get("unit")]
+        for u in root.find("ModelStructure").iter("Unknown"):
+            for d in (u.get("dependencies") or "").split():
+                if svs[int(d) - 1].get("causality") not in ("input", "parameter"):
+                    problems.append(f"{svs[int(u.get('index')) - 1].get('name')} depends on "
+                                    f"{svs[int(d) - 1].get('name')}, which is not a known")
     return problems
+
+
+def describe_fmu(path: str | os.PathLike) -> list[str]:
+    """What ``quadfdi validate`` reports of a valid FMU: its units, its model structure (what
+    each output depends on in initialization and at communication points) and the Linux binary
+    a host loads."""
+    with zipfile.ZipFile(path) as zf:
+        root = ET.fromstring(zf.read("modelDescription.xml"))
+        names = json.loads(zf.read(f"resources/{_NAMES_FILE}"))
+        files = set(zf.namelist())
+    svs = root.find("ModelVariables").findall("ScalarVariable")
+    reals = [sv for sv in svs if sv[0].tag == "Real"]
+    units = {sv[0].get("unit") for sv in reals if sv[0].get("unit")}
+    lines = [f"units: {sum(bool(sv[0].get('unit')) for sv in reals)} of {len(reals)} Real "
+             f"variables ({len(units)} units: {', '.join(sorted(units))})"]
+    ms = root.find("ModelStructure")
+    name = {i: sv.get("name") for i, sv in enumerate(svs, start=1)}
+    outs = ms.find("Outputs")
+    feed = [u for u in (outs if outs is not None else []) if u.get("dependencies") != ""]
+    n_out = len(list(outs)) if outs is not None else 0
+    lines.append(f"outputs at communication points: {n_out} "
+                 + ("depend on no input (no direct feedthrough)" if not feed else
+                    f"of which {len(feed)} depend on inputs"))
+    init = ms.find("InitialUnknowns")
+    pairs = [(name[int(u.get("index"))], None if u.get("dependencies") is None else
+              tuple(name[int(d)] for d in u.get("dependencies").split()))
+             for u in (init if init is not None else [])]
+    causality = {sv.get("name"): sv.get("causality") for sv in svs}
+    lines.append("in initialization:")
+    for outputs, deps in _dependency_lines(pairs):
+        if deps is None:
+            what = "every input and parameter (not declared)"
+        elif not deps:
+            what = "nothing"
+        else:
+            ins = [d for d in deps if causality.get(d, "input") == "input"]
+            pars = [d for d in deps if causality.get(d) == "parameter"
+                    or (d.endswith("[i]") and causality.get(d[:-3] + "[1]") == "parameter")]
+            ins = [d for d in ins if d not in pars]
+            what = "; ".join(filter(None, (
+                f"inputs {_compact(ins)}" if ins else "no input",
+                f"parameters {_compact(pars)}" if pars else "")))
+        lines.append(f"  {outputs} <- {what}")
+    ident = root.find("CoSimulation").get("modelIdentifier")
+    if names.get("native") == "quadfdi" and f"binaries/linux64/{native.INNER}" in files:
+        lines.append(f"linux64: the native layer (binaries/linux64/{ident}.so loads a Python "
+                     "itself; any FMI host)")
+    else:
+        lines.append(f"linux64: pythonfmu's binary alone (binaries/linux64/{ident}.so; Python "
+                     "hosts only)")
+    return lines
 
 
 def validate_fmus(paths: Iterable[str | os.PathLike]) -> dict[Path, list[str]]:
@@ -332,6 +409,65 @@ def validate_fmus(paths: Iterable[str | os.PathLike]) -> dict[Path, list[str]]:
             problems = _package_problems(p)
         out[p] = problems
     return out
+
+
+def _split(name: str) -> tuple[str, int | None]:
+    base, _, rest = name.partition("[")
+    return (base, int(rest[:-1])) if rest[:-1].isdigit() else (name, None)
+
+
+def _compact(names) -> str:
+    """``eta[1], eta[2], eta[3], g`` -> ``eta[1..3], g``: runs of a vector's elements."""
+    out: list[str] = []
+    run: list = []  # [base, first, last]
+    for n in names:
+        base, i = _split(n)
+        if run and i is not None and base == run[0] and i == run[2] + 1:
+            run[2] = i
+            continue
+        if run:
+            out.append(f"{run[0]}[{run[1]}]" if run[1] == run[2] else
+                       f"{run[0]}[{run[1]}..{run[2]}]")
+            run = []
+        if i is None:
+            out.append(n)
+        else:
+            run = [base, i, i]
+    if run:
+        out.append(f"{run[0]}[{run[1]}]" if run[1] == run[2] else f"{run[0]}[{run[1]}..{run[2]}]")
+    return ", ".join(out)
+
+
+def _dependency_lines(pairs: list[tuple[str, tuple | None]]) -> list[tuple[str, tuple | None]]:
+    """``(outputs, dependencies)`` lines of a report: a vector whose element i depends on the
+    same things with element i of other vectors is one line (``eta[i] <- eta0[i]``); lines
+    with the same dependencies merge."""
+    bases: dict[str, list] = {}
+    for out, deps in pairs:
+        bases.setdefault(_split(out)[0], []).append((out, deps))
+    lines: list[tuple[list[str], tuple | None]] = []
+    for base, items in bases.items():
+        symbolic = []
+        for out, deps in items:
+            i = _split(out)[1]
+            symbolic.append(None if deps is None or i is None else tuple(
+                f"{_split(d)[0]}[i]" if _split(d)[1] == i else d for d in deps))
+        if len(items) > 1 and symbolic[0] is not None and all(x == symbolic[0] for x in symbolic) \
+                and any(d.endswith("[i]") for d in symbolic[0]):
+            lines.append(([f"{base}[i]"], symbolic[0]))
+            continue
+        for out, deps in items:
+            if lines and lines[-1][1] == deps:
+                lines[-1][0].append(out)
+            else:
+                lines.append(([out], deps))
+    merged: list[tuple[list[str], tuple | None]] = []
+    for outs, deps in lines:
+        if merged and merged[-1][1] == deps:
+            merged[-1][0].extend(outs)
+        else:
+            merged.append((list(outs), deps))
+    return [(_compact(outs), deps) for outs, deps in merged]
 
 
 # --- command line -----------------------------------------------------------------------------
@@ -372,17 +508,20 @@ def validate_command(args) -> int:
         print(f"{path}: {'valid' if not problems else f'{len(problems)} problem(s)'}")
         for p in problems:
             print(f"  - {p}")
+        if not problems:
+            for line in describe_fmu(path):
+                print(f"  {line}")
         bad += bool(problems)
     return 0 if bad == 0 else 2
 
 
 def _child(argv: Sequence[str]) -> int:
     """``python -m quadfdi.fmus.build --staged STAGE FMU``: the build's own child process."""
-    if len(argv) != 3 or argv[0] != "--staged":
+    if len(argv) not in (3, 4) or argv[0] != "--staged":
         print("usage: quadfdi build (this module is the FMU build's child process)",
               file=sys.stderr)
         return 2
-    _build_staged(Path(argv[1]), Path(argv[2]))
+    _build_staged(Path(argv[1]), Path(argv[2]), Path(argv[3]) if len(argv) == 4 else None)
     return 0
 
 
