@@ -21,19 +21,32 @@ Keys (all optional except as noted):
 ``events``       list of ``{time, model, variable, action, value}``: at ``time`` (s, on the step
                  grid, within [0, end]) the input ``model.variable`` gets ``action``:
                  ``override`` (replace the value by ``value`` until reset), ``bias`` (add
-                 ``value`` to the connected or own value until reset) or ``reset`` (remove the
-                 modifier; ``value`` not needed). A later event on the same variable replaces the
-                 earlier modifier, as in libcosim. Event times count from t = 0.
+                 ``value`` to the connected or own value until reset; Real and Integer inputs
+                 only) or ``reset`` (remove the modifier; ``value`` not needed). A later event
+                 on the same variable replaces the earlier modifier, as in libcosim. Event times
+                 count from t = 0. Values: a number (Real, Integer), true/false (Boolean), a
+                 string (String), an item name or value (Enumeration); an override must lie in
+                 the input's declared range.
 ``parameters``   ``{"component.name": value}`` set before initialization (``name`` as in the
-                 component's Params, vectors as ``name[i]`` or a list for the whole vector).
-                 They apply after the SSD's parameter bindings (``.ssv`` files), so the
-                 scenario wins; the bound values are checked against the component's Params
+                 component's Params or the FMU's model description, vectors as ``name[i]`` or
+                 a list for the whole vector). They apply after the SSD's parameter bindings
+                 (``.ssv`` files), so the scenario wins; the bound values are checked too
                  (name, type, unit, range) and a bad one names its .ssv file.
-``seed``         integer >= 0 given to every component with a ``seed`` parameter unless
+``seed``         integer >= 0 given to every project component with a ``seed`` parameter unless
                  ``parameters`` sets it.
 ``system``       path of the system (a folder holding SystemStructure.ssd, an .ssd or an .ssp),
                  relative to the scenario file. Without it the project's own ``ssp/`` folder is
                  used (:data:`DEFAULT_SYSTEM`, shipped with the package).
+``record``       list of ``"component.output"`` names to record in results.csv, summarize and
+                 plot (default: every output); ``quadfdi run --record`` overrides it.
+
+What each SSD component is (:func:`element_tables`): an FMU lying at its ``source`` next to the
+SSD is read through its ``modelDescription.xml``; if the project built it (``quadfdi build``
+marks its FMUs) it is that project component, else a foreign FMU, checked against its model
+description alone. A source with no file behind it must name a project component
+(``resources/<name>.fmu``), built on demand. SSD connectors, parameter sets, ``parameters``,
+events and ``record`` are checked against each component's :class:`.system.variables.VariableTable`;
+a project component's parameters also pass its Params' checks (ranges, cross-field rules).
 
 Every problem is an :class:`InputFileError` naming the file, the field (``events[2].variable``),
 the value and what is allowed; that holds for any content (:func:`read_mapping` refuses a file
@@ -43,7 +56,8 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
+import zipfile
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
@@ -51,11 +65,13 @@ from ..components.params import (ParameterError, is_number, names_text, param_na
                                  param_values, with_values)
 from .errors import InputFileError
 from .paths import SYSTEM_DIR
-from .system.ssd import SystemStructure, load_ssd
-from .system.ssv import apply_parameter_sets
+from .system.ssd import SystemStructure, check_connectors, load_ssd, relative_source
+from .system.ssv import apply_parameter_sets, check_parameter_sets
+from .system.variables import NUMERIC_TYPES, VariableTable, check_value, project_component
 
 __all__ = ["DEFAULT_SYSTEM", "ACTIONS", "MAX_FILE_BYTES", "MAX_DEPTH", "Event", "Scenario",
-           "load_scenario", "read_mapping"]
+           "load_scenario", "read_mapping", "element_tables", "check_record", "check_system",
+           "connector_problems"]
 
 #: the project's own system (``ssp/``)
 DEFAULT_SYSTEM = SYSTEM_DIR
@@ -67,7 +83,7 @@ MAX_DEPTH = 64
 ACTIONS = ("override", "bias", "reset")
 
 _TOP_KEYS = ("description", "end", "stepSize", "defaults", "events", "parameters", "seed",
-             "system")
+             "system", "record")
 _DEFAULT_KEYS = ("model", "variable", "action")
 _EVENT_KEYS = ("time", "model", "variable", "action", "value")
 _GRID_TOL = 1e-9
@@ -83,7 +99,7 @@ class Event:
     model: str
     variable: str
     action: str  # override | bias | reset
-    value: float | int | None
+    value: float | int | bool | str | None  # an Enumeration's integer value
 
 
 @dataclass(frozen=True)
@@ -110,6 +126,9 @@ class Scenario:
     system: SystemStructure
     classes: dict = field(default_factory=dict)
     bound: dict = field(default_factory=dict)
+    tables: dict = field(default_factory=dict)
+    fmus: dict = field(default_factory=dict)
+    record: tuple | None = None
 
 
 def _no_duplicates(file: Path):
@@ -192,9 +211,10 @@ def load_scenario(path: str | Path,
                   ) -> Scenario:
     """Read and check a scenario file and the system it runs on.
 
-    ``registry`` maps an SSD component's source stem (``resources/plant.fmu`` -> ``plant``) to its
-    component class; default :func:`quadfdi.components.component_class`. Checks every key, event
-    and parameter against the system's components; see the module docstring.
+    ``registry`` maps a project component's name (the source stem ``resources/plant.fmu`` ->
+    ``plant``, or the component a project FMU was built from) to its class; default
+    :func:`quadfdi.components.component_class`. Checks every key, connector, event and parameter
+    against the system's components; see the module docstring.
     """
     file = Path(path)
     data = read_mapping(file)
@@ -204,7 +224,7 @@ def load_scenario(path: str | Path,
 
     system_path = _system_path(file, data)
     system = load_ssd(system_path)
-    classes = _classes(file, system, registry)
+    classes, tables, fmus = element_tables(system, registry)
 
     description = data.get("description", "")
     if not isinstance(description, str):
@@ -221,15 +241,19 @@ def load_scenario(path: str | Path,
                              f"a step that divides end = {end:g} s (end / stepSize = "
                              f"{end / step:.10g} is not an integer)")
 
-    events = _events(file, data, classes, end, step)
+    events = _events(file, data, tables, end, step)
     seed = data.get("seed")
     if seed is not None and (not isinstance(seed, int) or isinstance(seed, bool) or seed < 0):
         raise InputFileError(file, "seed", seed, "an integer >= 0")
     parameters, params, bound = _parameters(file, data, system, classes, seed)
+    _foreign_parameters(file, data, system, tables, classes, parameters, bound)
+    record = data.get("record")
+    if record is not None:
+        record = check_record(file, "record", record, tables)
     return Scenario(file=file, description=description, end=float(end), step_size=float(step),
                     n_steps=n_steps, events=tuple(events), parameters=parameters, params=params,
                     seed=seed, system_path=system_path, system=system, classes=classes,
-                    bound=bound)
+                    bound=bound, tables=tables, fmus=fmus, record=record)
 
 
 def _system_path(file: Path, data: dict) -> Path:
@@ -248,24 +272,83 @@ def _system_path(file: Path, data: dict) -> Path:
     return p
 
 
-def _classes(file: Path, system: SystemStructure, registry) -> dict[str, type]:
+def element_tables(system: SystemStructure, registry=None,
+                   ) -> tuple[dict[str, type], dict[str, VariableTable], dict[str, Path]]:
+    """``(classes, tables, fmus)`` of the system's components (see the module docstring):
+    the class of each project component, every component's variable table, the FMU file of each
+    foreign one. The SSD's connectors are checked against the tables by :func:`check_system`."""
     if registry is None:
         from ..components import REGISTRY as registry
     lookup = registry.__getitem__ if isinstance(registry, Mapping) else registry
-    out: dict[str, type] = {}
+    root = Path(system.root or Path(system.file).parent)
+    classes: dict[str, type] = {}
+    tables: dict[str, VariableTable] = {}
+    fmus: dict[str, Path] = {}
     for el in system.elements:
-        try:
-            out[el.name] = lookup(el.stem)
-        except KeyError:
-            known = ", ".join(registry) if isinstance(registry, Mapping) else ""
-            raise InputFileError(system.file, f"Component[{el.name}].source", el.source,
-                                 "a source whose stem names a known component"
-                                 + (f" (resources/<name>.fmu with <name> one of {known})"
-                                    if known else "")) from None
-        except ImportError as e:
-            raise InputFileError(system.file, f"Component[{el.name}].source", el.source,
-                                 f"a component that can be imported ({e})") from None
+        where = f"Component[{el.name}].source"
+        rel = relative_source(el.source)
+        here = root / rel if rel is not None else None
+        name = el.stem
+        if here is not None and here.is_file():
+            # a file that is no zip archive cannot be a foreign FMU: a placeholder for the
+            # project component its stem names (as in an archive packed without FMUs)
+            name = project_component(here) or (None if zipfile.is_zipfile(here) else el.stem)
+            cls = _lookup(system, where, el.source, lookup, name) if name else None
+            if cls is None:
+                tables[el.name] = VariableTable.of_fmu(here, f"{system.file}: {where} = "
+                                                       f"{el.source!r}")
+                fmus[el.name] = here
+                continue
+        else:
+            cls = _lookup(system, where, el.source, lookup, name)
+            if cls is None:
+                known = ", ".join(registry) if isinstance(registry, Mapping) else ""
+                raise InputFileError(
+                    system.file, where, el.source,
+                    "an FMU file next to the SSD (looked at "
+                    f"{here if here is not None else el.source}), or a project component "
+                    + (f"(resources/<name>.fmu with <name> one of {known})" if known
+                       else "(resources/<name>.fmu)"))
+        classes[el.name] = cls
+        tables[el.name] = VariableTable.of_component(cls, component=name)
+    return classes, tables, fmus
+
+
+def connector_problems(scenario: Scenario) -> list[InputFileError]:
+    """Every SSD connector that disagrees with the variable behind it (name, kind, type, unit;
+    :func:`.system.ssd.check_connectors`), as errors naming the SSD, the connector, what the
+    SSD says and what the component has. ``quadfdi check`` lists them; a run refuses the first
+    (:func:`check_system`)."""
+    out = []
+    system, tables = scenario.system, scenario.tables or \
+        {n: VariableTable.of_component(c) for n, c in scenario.classes.items()}
+    for m in check_connectors(system, tables, complete=False):
+        label = tables[m.element].label
+        if m.aspect.startswith("missing"):
+            names = tables[m.element].of_causality(m.in_ssd)
+            allowed = (f"{m.aspect}: an {m.in_ssd} of {label}: "
+                       + (names_text(names) or "it has none"))
+        else:
+            allowed = f"{m.aspect}: {label} has {m.in_class!r}"
+        out.append(InputFileError(system.file, f"Component[{m.element}].Connector[{m.connector}]",
+                                  m.in_ssd, allowed))
     return out
+
+
+def check_system(scenario: Scenario) -> None:
+    """Raise the first of :func:`connector_problems`."""
+    for problem in connector_problems(scenario):
+        raise problem
+
+
+def _lookup(system: SystemStructure, where: str, source: str, lookup, name: str) -> type | None:
+    try:
+        return lookup(name)
+    except KeyError:
+        return None
+    except ImportError as e:
+        raise InputFileError(system.file, where, source,
+                             f"a component that can be imported ({e})") from None
 
 
 def _positive(file: Path, data: dict, key: str, default: float | None, ssd_name: str) -> float:
@@ -277,7 +360,7 @@ def _positive(file: Path, data: dict, key: str, default: float | None, ssd_name:
     return float(value)
 
 
-def _events(file: Path, data: dict, classes: dict[str, type], end: float,
+def _events(file: Path, data: dict, tables: dict[str, VariableTable], end: float,
             step: float) -> list[Event]:
     defaults = data.get("defaults", {})
     if not isinstance(defaults, dict):
@@ -307,39 +390,67 @@ def _events(file: Path, data: dict, classes: dict[str, type], end: float,
             raise InputFileError(file, f"{where}.time", t,
                                  f"a time on the step grid (a multiple of stepSize = {step:g} s)")
         model = _given(file, ev, defaults, "model", where)
-        if model not in classes:
+        if model not in tables:
             raise InputFileError(file, f"{where}.model", model,
-                                 "one of the components: " + ", ".join(classes))
+                                 "one of the components: " + ", ".join(tables))
         variable = _given(file, ev, defaults, "variable", where)
-        inputs = {v.name: v for v in classes[model].INPUTS}
+        inputs = tables[model].inputs
         if variable not in inputs:
             raise InputFileError(file, f"{where}.variable", variable,
                                  f"an input of {model}: " + (names_text(inputs) or "it has none"))
+        var = inputs[variable]
         action = _given(file, ev, defaults, "action", where)
         if action not in ACTIONS:
             raise InputFileError(file, f"{where}.action", action, " | ".join(ACTIONS))
+        if action == "bias" and var.type not in NUMERIC_TYPES:
+            raise InputFileError(file, f"{where}.action", action,
+                                 f"override | reset ({model}.{variable} is {_article(var.type)}; "
+                                 "a bias adds to Real and Integer inputs only)")
         value = ev.get("value")
         if action == "reset":
             if value is not None and not is_number(value):
                 raise InputFileError(file, f"{where}.value", value, "a number or nothing (reset)")
             value = None
+        elif action == "bias":
+            value, allowed = check_value(replace(var, min=None, max=None, lo_open=False), value,
+                                         f"{model}.{variable}")
+            if allowed is not None:
+                raise InputFileError(file, f"{where}.value", ev.get("value"),
+                                     f"{allowed}, the bias of {model}.{variable}")
         else:
-            if not is_number(value) or not math.isfinite(value):
-                raise InputFileError(file, f"{where}.value", value,
-                                     f"a finite number (the {action} of {model}.{variable})")
-            if inputs[variable].type == "Integer":
-                if not float(value).is_integer():
-                    raise InputFileError(file, f"{where}.value", value,
-                                         f"an integer ({model}.{variable} is an Integer)")
-                value = int(value)
-            else:
-                value = float(value)
-            var = inputs[variable]
-            if action == "override" and not var.lo <= value <= var.hi:
-                raise InputFileError(file, f"{where}.value", value,
-                                     f"within [{var.lo:g}, {var.hi:g}] ({model}.{variable})")
+            value, allowed = check_value(var, value, f"{model}.{variable}")
+            if allowed is not None:
+                raise InputFileError(file, f"{where}.value", ev.get("value"), allowed)
         out.append(Event(n, float(t), k, model, variable, action, value))
     return out
+
+
+def _article(kind: str) -> str:
+    return f"an {kind}" if kind[0] in "AEIOU" else f"a {kind}"
+
+
+def check_record(file: Any, field_name: str, names: Any,
+                 tables: dict[str, VariableTable]) -> tuple[str, ...]:
+    """``names`` (a list of ``"component.output"``) checked against the components' outputs;
+    InputFileError naming ``file`` and ``field_name`` otherwise."""
+    if not isinstance(names, list) or not names:
+        raise InputFileError(file, field_name, names,
+                             'a non-empty list of outputs, e.g. ["plant.pos[3]"]')
+    seen = set()
+    for n, name in enumerate(names):
+        where = f"{field_name}[{n}]"
+        model, dot, var = name.partition(".") if isinstance(name, str) else ("", "", "")
+        if not dot or model not in tables:
+            raise InputFileError(file, where, name, '"component.output" with a component of '
+                                 + ", ".join(tables))
+        outputs = tables[model].outputs
+        if var not in outputs:
+            raise InputFileError(file, where, name, f"an output of {model}: "
+                                 + (names_text(outputs) or "it has none"))
+        if name in seen:
+            raise InputFileError(file, where, name, "each output once")
+        seen.add(name)
+    return tuple(names)
 
 
 def _given(file: Path, ev: dict, defaults: dict, key: str, where: str) -> str:
@@ -355,16 +466,16 @@ def _parameters(file: Path, data: dict, system: SystemStructure, classes: dict[s
     raw = data.get("parameters", {})
     if not isinstance(raw, dict):
         raise InputFileError(file, "parameters", raw, 'a mapping {"component.name": value}')
-    values: dict[str, dict[str, Any]] = {name: {} for name in classes}
+    values: dict[str, dict[str, Any]] = {e.name: {} for e in system.elements}
     keys: dict[tuple[str, str], str] = {}
     for key, value in raw.items():
         where = f"parameters[{key!r}]"
         model, dot, name = str(key).partition(".")
         if not dot or not name:
             raise InputFileError(file, where, key, '"component.name", e.g. "plant.m_body"')
-        if model not in classes:
+        if model not in values:
             raise InputFileError(file, where, key,
-                                 "a parameter of one of the components: " + ", ".join(classes))
+                                 "a parameter of one of the components: " + ", ".join(values))
         if isinstance(value, list):  # a whole vector
             items = [(f"{name}[{i}]", v) for i, v in enumerate(value, start=1)]
         else:
@@ -408,3 +519,31 @@ def _parameters(file: Path, data: dict, system: SystemStructure, classes: dict[s
         coerced = param_values(p)
         values[model] = {n: coerced[n] for n in given}
     return values, params, bound
+
+
+def _foreign_parameters(file: Path, data: dict, system: SystemStructure,
+                        tables: dict[str, VariableTable], classes: dict, parameters: dict,
+                        bound: dict) -> None:
+    """Check the parameter sets and the scenario's ``parameters`` of every foreign FMU against
+    its model description; fill ``bound`` and ``parameters`` with the checked values."""
+    raw = data.get("parameters", {})
+    for model, table in tables.items():
+        if model in classes:
+            continue
+        bound[model], _ = check_parameter_sets(system.element(model).parameter_sets, table,
+                                               model)
+        checked = {}
+        for fmi_name, value in parameters.get(model, {}).items():
+            key = next((k for k in raw if k == f"{model}.{fmi_name}"
+                        or (k == f"{model}.{fmi_name.split('[', 1)[0]}"
+                            and isinstance(raw[k], list))), f"{model}.{fmi_name}")
+            where = f"parameters[{key!r}]"
+            var = table.get(fmi_name)
+            if var is None or not var.settable:
+                raise InputFileError(file, where, f"{model}.{fmi_name}",
+                                     f"a parameter or input of {model} that is not constant: "
+                                     + (names_text(table.settable) or "it has none"))
+            checked[fmi_name], allowed = check_value(var, value, f"{model}.{fmi_name}")
+            if allowed is not None:
+                raise InputFileError(file, where, value, allowed)
+        parameters[model] = checked

@@ -1,7 +1,8 @@
 """Read an SSP 1.0 system structure description (``SystemStructure.ssd``) into a small model.
 
 Supported: one flat system of FMU components (``ssd:Component``) with typed connectors
-(``ssc:Real`` with a unit declared in ``ssd:Units``, ``ssc:Integer``, ``ssc:Boolean``), connections
+(``ssc:Real`` with a unit declared in ``ssd:Units``, ``ssc:Integer``, ``ssc:Boolean``,
+``ssc:String``, ``ssc:Enumeration``; ``ssc:Binary`` is refused), connections
 from an output (``startElement``/``startConnector``) to an input (``endElement``/``endConnector``;
 libcosim reads them in that order), parameter bindings (``ssd:ParameterBindings`` /
 ``ssd:ParameterBinding`` with a ``source`` .ssv file relative to the SSD, or an inline
@@ -51,14 +52,14 @@ __all__ = [
 SSD_FILE = "SystemStructure.ssd"
 _SSD, _SSC, _OSP = SSD, SSC, OSP
 _KINDS = ("input", "output", "parameter", "calculatedParameter", "inout")
-_TYPES = ("Real", "Integer", "Boolean")
+_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
 _FMU_TYPE = "application/x-fmu-sharedlibrary"
 
 
 @dataclass(frozen=True)
 class Connector:
-    """One connector: name (the variable's FMI name), kind, type ('Real'|'Integer'|'Boolean'),
-    unit ('' for none)."""
+    """One connector: name (the variable's FMI name), kind, type (an FMI 2.0 type: 'Real',
+    'Integer', 'Boolean', 'String', 'Enumeration'), unit ('' for none)."""
 
     name: str
     kind: str
@@ -158,17 +159,18 @@ class SystemStructure:
 
 
 class ConnectorMismatch(NamedTuple):
-    """A disagreement between an SSD connector and the component class behind it."""
+    """A disagreement between an SSD connector and the variable behind it (a component
+    class's, or an FMU's model description's)."""
 
     element: str
     connector: str
-    aspect: str  # 'missing in class', 'missing in SSD', 'kind', 'type', 'unit'
+    aspect: str  # 'missing in <class or FMU>', 'missing in SSD', 'kind', 'type', 'unit'
     in_ssd: Any
     in_class: Any
 
     def __str__(self) -> str:
         return (f"{self.element}.{self.connector}: {self.aspect} "
-                f"(SSD: {self.in_ssd!r}, class: {self.in_class!r})")
+                f"(SSD: {self.in_ssd!r}, component: {self.in_class!r})")
 
 
 def locate_ssd(path: str | Path) -> Path:
@@ -447,38 +449,43 @@ def _experiment(file: Path, root: etree._Element) -> DefaultExperiment:
     return DefaultExperiment(start, stop, step)
 
 
-def check_connectors(system: SystemStructure, classes: Mapping[str, type],
+def check_connectors(system: SystemStructure, classes: Mapping[str, Any],
                      complete: bool = True) -> list[ConnectorMismatch]:
-    """Compare every element's connectors with its component class's ``INPUTS``/``OUTPUTS``.
+    """Compare every element's connectors with the variables behind it.
 
-    ``classes`` maps element names to component classes (elements without a class are skipped).
-    Each SSD input/output connector must be a variable of the class with the same kind, type and
-    unit; with ``complete`` every class variable must also have a connector. Returns the
-    disagreements (empty when the SSD and the classes agree).
+    ``classes`` maps element names to component classes or :class:`.variables.VariableTable`
+    (an FMU's model description); elements without one are skipped. Each SSD input/output
+    connector must be a variable of the same kind (causality), type and unit (a connector
+    without a unit takes the variable's); with ``complete`` every input and output of the
+    table must also have a connector. Returns the disagreements (empty when they agree).
     """
+    from .variables import VariableTable
+
     out: list[ConnectorMismatch] = []
     for el in system.elements:
-        cls = classes.get(el.name)
-        if cls is None:
+        table = classes.get(el.name)
+        if table is None:
             continue
-        variables = {v.name: ("input", v) for v in cls.INPUTS}
-        variables.update((v.name, ("output", v)) for v in cls.OUTPUTS)
+        if not isinstance(table, VariableTable):
+            table = VariableTable.of_component(table)
+        variables = table.of_causality("input", "output")
         for c in el.connectors:
             if c.kind not in ("input", "output"):
                 continue
-            if c.name not in variables:
-                out.append(ConnectorMismatch(el.name, c.name, f"missing in {cls.__name__}",
+            var = table.get(c.name)
+            if var is None:
+                out.append(ConnectorMismatch(el.name, c.name, f"missing in {table.label}",
                                              c.kind, None))
                 continue
-            kind, var = variables[c.name]
-            if kind != c.kind:
-                out.append(ConnectorMismatch(el.name, c.name, "kind", c.kind, kind))
+            if var.causality != c.kind:
+                out.append(ConnectorMismatch(el.name, c.name, "kind", c.kind, var.causality))
             if var.type != c.type:
                 out.append(ConnectorMismatch(el.name, c.name, "type", c.type, var.type))
-            elif var.type == "Real" and var.unit != c.unit:
+            elif var.type == "Real" and c.unit and var.unit != c.unit:
                 out.append(ConnectorMismatch(el.name, c.name, "unit", c.unit, var.unit))
         if complete:
-            for name, (kind, var) in variables.items():
+            for name, var in variables.items():
                 if el.connector(name) is None:
-                    out.append(ConnectorMismatch(el.name, name, "missing in SSD", None, kind))
+                    out.append(ConnectorMismatch(el.name, name, "missing in SSD", None,
+                                                 var.causality))
     return out

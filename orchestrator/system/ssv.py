@@ -1,16 +1,20 @@
 """SSP 1.0 parameter sets (``.ssv``): read them and check them against a component's Params.
 
 Read: ``ssv:ParameterSet`` / ``ssv:Parameters`` / ``ssv:Parameter name`` with one of ``ssv:Real
-value [unit]``, ``ssv:Integer value``, ``ssv:Boolean value``; a Real's unit must be declared in
-the file's ``ssv:Units`` (for a set inline in an SSD: there or in the SSD's ``ssd:Units``).
-String, Enumeration and Binary values are refused, as is a file with a DOCTYPE. The XML reader
-(:mod:`.xmlread`) never loads a DTD, never resolves an entity and never touches the network.
+value [unit]``, ``ssv:Integer value``, ``ssv:Boolean value``, ``ssv:String value``,
+``ssv:Enumeration value`` (an item name); a Real's unit must be declared in the file's
+``ssv:Units`` (for a set inline in an SSD: there or in the SSD's ``ssd:Units``). Binary values
+are refused, as is a file with a DOCTYPE. The XML reader (:mod:`.xmlread`) never loads a DTD,
+never resolves an entity and never touches the network.
 
-Check (:func:`apply_parameter_sets`): every parameter must be an FMI name of the component's
-Params (``m_body``, ``L[3,7]``), of its type (ssv:Real for a Real, ssv:Integer for an Integer),
-in its unit (an omitted unit means the parameter's own), and within its range
-(``params.check_ranges``). Sets apply in binding order; a later set wins. The project's own
-sets are generated from the Params defaults by :mod:`.parameter_sets`.
+Check, for a project component (:func:`apply_parameter_sets`): every parameter must be an FMI
+name of the component's Params (``m_body``, ``L[3,7]``), of its type (ssv:Real for a Real,
+ssv:Integer for an Integer), in its unit (an omitted unit means the parameter's own), and within
+its range (``params.check_ranges``). For any other FMU (:func:`check_parameter_sets`) the same
+against its model description (:class:`.variables.VariableTable`): a parameter or input that is
+not constant, of its type (ssv:Enumeration by item name, or ssv:Integer by item value), in its
+unit, within its declared ``min``/``max``. Sets apply in binding order; a later set wins. The
+project's own sets are generated from the Params defaults by :mod:`.parameter_sets`.
 
 Every problem is an :class:`InputFileError` naming the file, the element (with its line), the
 value found and what is allowed.
@@ -39,12 +43,13 @@ __all__ = [
     "load_ssv",
     "parse_parameter_set",
     "apply_parameter_sets",
+    "check_parameter_sets",
 ]
 
 _SSV = SSV
 #: the MIME type of an SSP parameter set (ssd:ParameterBinding type)
 PARAMETER_SET_TYPE = "application/x-ssp-parameter-set"
-_TYPES = ("Real", "Integer", "Boolean")
+_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
 # xs:double and xs:int lexical forms (Python's float() would also take "1_0" or "infinity")
 _DOUBLE = re.compile(r"[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?|[+-]?INF|NaN")
 _INT = re.compile(r"[+-]?\d+")
@@ -52,8 +57,9 @@ _BOOLEAN = {"true": True, "false": False, "1": True, "0": False}
 
 
 class Parameter(NamedTuple):
-    """One parameter of a set: FMI name, type ('Real'|'Integer'|'Boolean'), value, unit ('' for
-    none given) and the line of its ssv:Parameter element."""
+    """One parameter of a set: FMI name, type ('Real'|'Integer'|'Boolean'|'String'|
+    'Enumeration'), value (an Enumeration's item name), unit ('' for none given) and the line of
+    its ssv:Parameter element."""
 
     name: str
     type: str
@@ -131,13 +137,19 @@ def _parameter(file: Any, el: etree._Element, name: str, units: dict) -> Paramet
     kind = etree.QName(t).localname if t.tag.startswith(_SSV) else etree.QName(t).text
     if kind not in _TYPES:
         raise InputFileError(file, where(el), f"ssv:{kind}" if t.tag.startswith(_SSV) else kind,
-                             allowed + " (String, Enumeration and Binary are not supported)")
+                             allowed + " (Binary is not supported)")
     text = t.get("value")
     at = f"{where(el)}.{kind}.value"
     if text is None:
         raise InputFileError(file, at, None, "a value attribute")
-    text = text.strip()
     unit = ""
+    if kind == "String":
+        return Parameter(name, kind, text, unit, el.sourceline)
+    text = text.strip()
+    if kind == "Enumeration":
+        if not text:
+            raise InputFileError(file, at, text, "the name of an enumeration item")
+        return Parameter(name, kind, text, unit, el.sourceline)
     if kind == "Real":
         if not _DOUBLE.fullmatch(text):
             raise InputFileError(file, at, text, "a real number (xs:double)")
@@ -177,6 +189,11 @@ def apply_parameter_sets(sets: Sequence[ParameterSet], params: Any, component: s
                 raise InputFileError(pset.file, p.where + ".name", p.name,
                                      f"a parameter of {component}: " + names_text(values))
             kind = meta.get("type", "Real")
+            if p.type in ("String", "Enumeration"):
+                raise InputFileError(pset.file, p.where, f"ssv:{p.type}",
+                                     f"ssv:{kind} ({component}.{p.name} is {_article(kind)}; "
+                                     f"{p.type} values are not supported by the project's "
+                                     "components)")
             if p.type != kind:
                 raise InputFileError(pset.file, p.where, f"ssv:{p.type} {p.value!r}",
                                      f"ssv:{kind} ({component}.{p.name} is {_article(kind)})")
@@ -200,6 +217,45 @@ def apply_parameter_sets(sets: Sequence[ParameterSet], params: Any, component: s
         raise InputFileError(pset.file, f"{p.where}.{p.type}.value", e.value,
                              f"{component}.{e.name} {e.allowed}") from None
     return out, origin
+
+
+def check_parameter_sets(sets: Sequence[ParameterSet], table: Any, component: str,
+                         ) -> tuple[dict[str, Any], dict[str, tuple[ParameterSet, Parameter]]]:
+    """The values of ``sets`` for an FMU whose variables are ``table``
+    (:class:`.variables.VariableTable`), in the form the slave sets them, a later set winning;
+    and where each came from. Checks each parameter's name, causality and variability (a
+    parameter or input that is not constant), type, unit and declared range."""
+    from .variables import check_value
+
+    settable = table.settable
+    values: dict[str, Any] = {}
+    origin: dict[str, tuple[ParameterSet, Parameter]] = {}
+    for pset in sets:
+        for p in pset.parameters:
+            var = table.get(p.name)
+            if var is None or not var.settable:
+                what = f"{table.label} has no such variable" if var is None else \
+                    f"{table.label} has it as {var.causality}, {var.variability}"
+                raise InputFileError(pset.file, p.where + ".name", p.name,
+                                     f"a parameter or input of {component} that is not "
+                                     f"constant ({what}): " + (names_text(settable) or "none"))
+            value = p.value
+            if var.type == "Enumeration" and p.type == "Integer":
+                pass  # an item by its value
+            elif p.type != var.type:
+                raise InputFileError(pset.file, p.where, f"ssv:{p.type} {p.value!r}",
+                                     f"ssv:{var.type} ({component}.{p.name} is "
+                                     f"{_article(var.type)})")
+            if p.unit and p.unit != var.unit:
+                raise InputFileError(pset.file, p.where + ".Real.unit", p.unit,
+                                     f"{var.unit!r}, the unit of {component}.{p.name}"
+                                     if var.unit else f"no unit ({component}.{p.name} has none)")
+            value, allowed = check_value(var, value, f"{component}.{p.name}")
+            if allowed is not None:
+                raise InputFileError(pset.file, f"{p.where}.{p.type}.value", p.value, allowed)
+            values[p.name] = value
+            origin[p.name] = (pset, p)
+    return values, origin
 
 
 def _article(kind: str) -> str:
