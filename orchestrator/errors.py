@@ -11,7 +11,8 @@ from ..components.errors import (InputError, LifecycleError, ParameterError, Qua
                                  StateError, StepError, one_line)
 
 __all__ = ["QuadfdiError", "ParameterError", "InputError", "StepError", "StateError",
-           "LifecycleError", "InputFileError", "SlaveError", "NotAvailableError"]
+           "LifecycleError", "InputFileError", "SlaveError", "TerminationRequested",
+           "NotAvailableError"]
 
 
 class InputFileError(QuadfdiError, ValueError):
@@ -45,6 +46,18 @@ class SlaveError(QuadfdiError, RuntimeError):
         self.message = message
         when = "before the first step" if time is None else f"at t = {time:.6g} s"
         super().__init__(one_line(f"slave {slave!r} failed {when}: {message}"))
+
+
+class TerminationRequested(SlaveError):
+    """A slave asked to end the simulation (an FMU's fmi2Discard with fmi2Terminated): not a
+    failure; the master ends the run as completed at the start of the step it was asked in
+    (``time``, s)."""
+
+    def __init__(self, slave: str, time: float | None, message: str):
+        self.slave, self.time, self.message = slave, time, message
+        when = "" if time is None else f" in the step from t = {time:.6g} s"
+        QuadfdiError.__init__(self, one_line(f"slave {slave!r} requested termination{when}: "
+                                             f"{message}"))
 
 
 class NotAvailableError(QuadfdiError, NotImplementedError):

@@ -36,6 +36,13 @@ with :class:`.master.Master`:
   is checked by our loader and against the variables libcosim itself loaded before it is handed on.
 * A failing step makes ``simulate_until`` return False; :class:`.errors.SlaveError` carries the
   slave (parsed from libcosim's message), the time of the failed step and the message.
+* Types: Real and Integer outputs are recorded with libcosim's time-series observer, Boolean and
+  String outputs with its last-value observer after every step (from row 1 on: that observer
+  cannot be read before the first step, so their row 0 is None). libcosim 0.11 does not support
+  Enumeration variables: it ignores them in a model description, and its SSP parser aborts the
+  process on an ``ssc:Enumeration`` connector or an ``ssv:Enumeration`` value, so a system or
+  scenario that uses one is refused here with :class:`.errors.NotAvailableError` first. A
+  foreign FMU (any FMU next to the SSD) is loaded as it is.
 
 libcosimpy is a test dependency (``pip install .[test]``); without it the functions here raise
 :class:`.errors.NotAvailableError`.
@@ -56,7 +63,8 @@ from .scenario import DEFAULT_SYSTEM, Scenario, load_scenario
 from .slaves.locate import locate_fmu
 from .system.ssd import load_ssd
 
-__all__ = ["NS", "assemble_system", "libcosim_scenario", "run_libcosim", "LibcosimRun"]
+__all__ = ["NS", "assemble_system", "libcosim_scenario", "run_libcosim", "LibcosimRun",
+           "refuse_enumerations"]
 
 #: nanoseconds per second: libcosim's time unit
 NS = 1_000_000_000
@@ -125,6 +133,35 @@ def libcosim_scenario(scenario: Scenario) -> dict:
     return {"end": scenario.end, "events": events}
 
 
+def refuse_enumerations(scenario: Scenario) -> None:
+    """NotAvailableError when the system or scenario uses an Enumeration variable (a connector,
+    a parameter-set value, a scenario parameter or event): libcosim 0.11 does not support them
+    and its SSP parser aborts the whole process on some (see the module docstring)."""
+    def refuse(what: str) -> None:
+        raise NotAvailableError(f"libcosim 0.11 (libcosimpy) does not support Enumeration "
+                                f"variables, and {what} is one: run this system with our master "
+                                "(quadfdi run)")
+
+    for el in scenario.system.elements:
+        for c in el.connectors:
+            if c.type == "Enumeration":
+                refuse(f"the connector {el.name}.{c.name}")
+        for b in el.bindings:
+            for p in b.parameter_set.parameters:
+                if p.type == "Enumeration":
+                    refuse(f"the parameter {el.name}.{p.name} of {b.parameter_set.file}")
+    tables = getattr(scenario, "tables", None) or {}
+    for model, values in scenario.parameters.items():
+        for name in values:
+            var = tables[model].get(name) if model in tables else None
+            if var is not None and var.type == "Enumeration":
+                refuse(f"the scenario parameter {model}.{name}")
+    for ev in scenario.events:
+        var = tables[ev.model].get(ev.variable) if ev.model in tables else None
+        if var is not None and var.type == "Enumeration":
+            refuse(f"the event input {ev.model}.{ev.variable}")
+
+
 def _grid_time(step: int, step_size: float) -> float:
     """k dt in seconds such that libcosim's truncation to nanoseconds gives exactly k dt_ns."""
     ns = step * _step_ns(step_size)
@@ -151,6 +188,7 @@ class LibcosimRun:
                  scenario_file: str | Path | None = None, log_level: str = "WARNING"):
         (CosimExecution, CosimLogging, CosimManipulator, CosimObserver, CosimVariableType,
          self._internal) = _libcosim()
+        refuse_enumerations(scenario)
         CosimLogging.log_output_level(getattr(CosimLogging.CosimLogLevel, log_level))
         self.scenario = scenario
         self.step_ns = _step_ns(scenario.step_size)
@@ -192,16 +230,18 @@ class LibcosimRun:
                                  str(scenario.file), f"a scenario libcosim can load "
                                  f"({self._last_error()})")
         self.names = list(self.outputs if variables is None else variables)
-        self._observed = []  # (name, slave index, vr, is_int)
+        self._observed = []  # (name, slave index, vr, is_int): the time series
+        self._last_observed = []  # (name, slave index, vr, type): Boolean and String outputs
         for qualified in self.names:
             slave, _, var = qualified.partition(".")
             entry = self.vars.get(slave, {}).get(var)
             if entry is None:
                 raise KeyError(f"libcosim: no variable {qualified!r} in this system")
             vr, vtype, _ = entry
-            if vtype not in (0, 1):  # REAL, INTEGER: what the time-series observer records
-                raise KeyError(f"libcosim: {qualified!r} is neither Real nor Integer")
-            self._observed.append((qualified, self.slaves[slave], vr, vtype == 1))
+            if vtype in (0, 1):  # REAL, INTEGER: what the time-series observer records
+                self._observed.append((qualified, self.slaves[slave], vr, vtype == 1))
+            else:  # STRING (2), BOOLEAN (3)
+                self._last_observed.append((qualified, self.slaves[slave], vr, vtype))
         self.observer = CosimObserver.create_time_series(buffer_size=_CHUNK + 1)
         if not ex.add_observer(self.observer):
             raise QuadfdiError(f"libcosim: add_observer failed: {self._last_error()}")
@@ -209,6 +249,11 @@ class LibcosimRun:
             kind = CosimVariableType.INTEGER if is_int else CosimVariableType.REAL
             if not self.observer.start_time_series(s, vr, kind):
                 raise QuadfdiError(f"libcosim: cannot observe {s}/{vr}: {self._last_error()}")
+        self.last_values = None
+        if self._last_observed:
+            self.last_values = CosimObserver.create_last_value()
+            if not ex.add_observer(self.last_values):
+                raise QuadfdiError(f"libcosim: add_observer failed: {self._last_error()}")
         self._readers()
 
     # -- checks and set-up -------------------------------------------------------------------
@@ -274,13 +319,18 @@ class LibcosimRun:
         """Step to the scenario's end; ``(times, {name: values})`` with ``n_steps + 1`` rows."""
         ex = self.execution
         series: dict[str, list] = {name: [] for name in self.names}
+        for name, *_ in self._last_observed:
+            series[name].append(None)  # the last-value observer has nothing before step 1
         steps: list[int] = []
         next_step = 0  # first step number not read yet (0: the state after initialization)
         done = 0
         while done < self.n_steps:
             target = min(done + _CHUNK, self.n_steps)
-            if not ex.simulate_until(target * self.step_ns):
-                self._fail(done)
+            # with Boolean or String outputs observed: one step at a time, reading their values
+            for stop in (range(done + 1, target + 1) if self._last_observed else (target,)):
+                if not ex.simulate_until(stop * self.step_ns):
+                    self._fail(round(ex.status().current_time / self.step_ns))
+                self._read_last(series)
             done = round(ex.status().current_time / self.step_ns)
             if done != target:
                 raise QuadfdiError(f"libcosim stopped at step {done}, not {target}")
@@ -299,8 +349,17 @@ class LibcosimRun:
                 raise QuadfdiError(f"libcosim: {name}: read {got} samples from step {first}, "
                                    f"expected {count} ({self._last_error() if got < 0 else ''})")
             series[name].extend(values[:count])
-        steps.extend(self._steps[:count])
+        steps.extend(self._steps[:count] if self._observed else range(first, last + 1))
         return last + 1
+
+    def _read_last(self, series: dict) -> None:
+        for name, s, vr, vtype in self._last_observed:
+            if vtype == 3:
+                value = bool(self.last_values.last_boolean_values(s, [vr])[0])
+            else:
+                raw = self.last_values.last_string_values(s, [vr])[0]
+                value = raw.decode("utf-8", "replace") if isinstance(raw, bytes) else str(raw)
+            series[name].append(value)
 
     def _fail(self, done: int) -> None:
         """Raise SlaveError for a failed simulate_until: libcosim's message names the slave
@@ -319,7 +378,7 @@ class LibcosimRun:
 
     def close(self) -> None:
         """Free the execution (and its FMU instances) and the temporary scenario copy."""
-        for attr in ("execution", "observer", "manager"):
+        for attr in ("execution", "observer", "last_values", "manager"):
             if getattr(self, attr, None) is not None:
                 setattr(self, attr, None)
         if getattr(self, "_tmp", None) is not None:

@@ -2,7 +2,8 @@
 ``scenario_manager``).
 
 Modifier meanings follow libcosim: an input has at most one modifier; ``override`` replaces the
-value, ``bias`` adds to the connected (or own, if unconnected) value, ``reset`` removes the
+value (of any type: float, int, bool, str; an Enumeration as its int), ``bias`` adds to the
+connected (or own, if unconnected) value of a Real or Integer input, ``reset`` removes the
 modifier; a new event replaces the old one. Events at step k are applied, in file order, before
 the step that starts at t_k; a modifier also acts on every value the master later copies into
 that input (:meth:`ScenarioManipulator.modified`).
@@ -51,8 +52,12 @@ class ScenarioManipulator:
                 raise QuadfdiError(f"event {n}: action {ev.action!r} is not allowed: "
                                    + " | ".join(ACTIONS))
             value = ev.value
-            if ev.action != "reset" and slaves[d].input_types[i] == "Integer":
-                value = int(value)
+            kind = slaves[d].input_types[i]
+            if ev.action != "reset":
+                value = _typed(kind, value)
+                if ev.action == "bias" and kind not in ("Real", "Integer"):
+                    raise QuadfdiError(f"event {n}: a bias on {ev.model}.{ev.variable}, "
+                                       f"a {kind}: a bias adds to Real and Integer inputs only")
             out.append((ev.step, n, d, i, ev.action, value))
         out.sort(key=lambda e: (e[0], e[1]))
         self._evs = out
@@ -94,3 +99,14 @@ class ScenarioManipulator:
             if mod is not None:
                 out[n] = mod[1] if mod[0] else out[n] + mod[1]
         return out
+
+
+def _typed(kind: str, value: Any) -> Any:
+    """``value`` in the form slaves take for an input of FMI type ``kind``."""
+    if kind in ("Integer", "Enumeration"):
+        return int(value)
+    if kind == "Boolean":
+        return bool(value)
+    if kind == "String":
+        return str(value)
+    return value

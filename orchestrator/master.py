@@ -19,7 +19,13 @@ Algorithm of :meth:`Master.run`::
         observers see t_{k+1}; one may stop the run (status 'crashed', e.g. the vehicle is lost)
 
 A slave raising an exception ends the run with status 'failed' and a :class:`SlaveError`
-(slave, time, message); observers still get ``finish``.
+(slave, time, message); observers still get ``finish``. A slave that asks to end the simulation
+(:class:`TerminationRequested`: an FMU's fmi2Discard with fmi2Terminated) ends it as 'completed'
+at t_k, the start of the step it asked in (the last communication point every slave reached),
+with the request as ``reason``.
+
+Values keep their FMI type from output to input (float, int, bool, str; an Enumeration as its
+int): a connection must join an output and an input of the same type.
 
 Per step the master only indexes precomputed lists: one ``get_all_outputs`` per slave, one
 ``set_inputs`` per (source, destination) pair of slaves, no name lookups. The master never
@@ -31,7 +37,7 @@ import time as _time
 from dataclasses import dataclass
 from typing import Any, Iterable, Sequence
 
-from .errors import QuadfdiError, SlaveError
+from .errors import QuadfdiError, SlaveError, TerminationRequested
 from .manipulator import ScenarioManipulator
 from .slaves.base import Slave
 
@@ -73,7 +79,9 @@ class RunResult:
     status: str
     steps: int
     stop_time: float
-    reason: str | None = None  # why an observer stopped the run (status 'crashed')
+    # why an observer stopped the run (status 'crashed'), or a slave's termination request
+    # (status 'completed' before the last step)
+    reason: str | None = None
     error: SlaveError | None = None  # status 'failed'
     wall_time: float = 0.0  # s, initialization and stepping
 
@@ -154,6 +162,11 @@ class Master:
                                    f"{ec!r}") from None
             if (d, i) in self._source:
                 raise QuadfdiError(f"connection {se}.{sc} -> {ee}.{ec}: the input is already fed")
+            ot = self.slaves[s].output_types[j]
+            it = self.slaves[d].input_types[i]
+            if ot != it:
+                raise QuadfdiError(f"connection {se}.{sc} -> {ee}.{ec}: {ot} output to {it} "
+                                   "input (a connection joins variables of one type)")
             self._source[(d, i)] = (s, j)
             pos, dst = groups.setdefault((s, d), ([], []))
             pos.append(j)
@@ -294,6 +307,8 @@ class Master:
                         if m:
                             vals = modified(m, dst, vals)
                         setter(dst, vals)
+            except TerminationRequested as e:
+                return RunResult("completed", k, t, reason=str(e))
             except Exception as e:  # noqa: BLE001 - any slave failure ends the run as 'failed'
                 err = e if isinstance(e, SlaveError) else SlaveError(slaves[who].name, t, _text(e))
                 return RunResult("failed", k, t, error=err)

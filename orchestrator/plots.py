@@ -8,8 +8,11 @@
 * ``thrust_yaw.png``: rotor thrusts and yaw rate.
 
 A figure whose variables were not recorded is skipped, a panel whose variable is missing says
-so: a run without the detector still gets its flight path. Uses matplotlib's Agg canvas directly
-(no pyplot, no global backend change).
+so: a run without the detector still gets its flight path. Any other system gets
+:func:`write_signal_plots`: ``outputs_<n>.png``, one panel per recorded output (a line for a
+Real, steps for an Integer, Boolean or Enumeration, steps over the distinct values for a String),
+:data:`PANELS_PER_FIGURE` panels a figure. Uses matplotlib's Agg canvas directly (no pyplot, no
+global backend change).
 """
 from __future__ import annotations
 
@@ -18,10 +21,14 @@ from typing import Sequence
 
 from .observers.recorder import Recorder
 
-__all__ = ["write_plots", "RESIDUAL_INDEX"]
+__all__ = ["write_plots", "write_signal_plots", "RESIDUAL_INDEX", "PANELS_PER_FIGURE",
+           "MAX_FIGURES"]
 
 #: residual[i] index of each plotted state, the order of eq. (31): phi, theta, psi, x, y, z, ...
 RESIDUAL_INDEX = {"phi": 1, "theta": 2, "x": 4, "y": 5, "z": 6}
+#: panels of one outputs_<n>.png, and at most this many such figures (the rest: results.csv)
+PANELS_PER_FIGURE = 8
+MAX_FIGURES = 8
 _LOST = 0.99
 _MAX_POINTS = 4000  # per line; more cannot be told apart at this size
 
@@ -225,4 +232,40 @@ def write_plots(rec: Recorder, out: str | Path, *,
         axes[1].set_ylabel(f"yaw rate ({yaw_name}), rad/s")
         axes[1].set_xlabel("time, s")
         save(fig, "thrust_yaw.png")
+    return written
+
+
+def write_signal_plots(rec: Recorder, out: str | Path, *, title: str = "") -> list[Path]:
+    """Write ``outputs_1.png``, ``outputs_2.png``, ... into folder ``out``: one panel per
+    recorded output over time, :data:`PANELS_PER_FIGURE` a figure, at most
+    :data:`MAX_FIGURES` figures; returns the files written."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t = rec.times
+    names = rec.names[:PANELS_PER_FIGURE * MAX_FIGURES]
+    written: list[Path] = []
+    for page in range(0, len(names), PANELS_PER_FIGURE):
+        chunk = names[page:page + PANELS_PER_FIGURE]
+        fig, axes = _figure(len(chunk), 1.5)
+        for ax, name in zip(axes, chunk):
+            kind = rec.types[rec.names.index(name)]
+            v = rec.column(name)
+            if kind == "Real":
+                _line(ax, t, v, color="C0", lw=1)
+            elif kind == "String":
+                levels = list(dict.fromkeys(v))
+                ax.step(*_changes(t, [levels.index(x) for x in v]), where="post", color="C2",
+                        lw=1.2)
+                ax.set_yticks(range(len(levels)))
+                ax.set_yticklabels([x if len(x) <= 12 else x[:11] + "~" for x in levels],
+                                   fontsize=7)
+            else:
+                ax.step(*_changes(t, [int(x) for x in v]), where="post", color="C1", lw=1.2)
+            ax.set_ylabel(f"{name}\n({kind})", fontsize=8)
+        axes[-1].set_xlabel("time, s")
+        if title:
+            fig.suptitle(title, fontsize=10)
+        path = out / f"outputs_{page // PANELS_PER_FIGURE + 1}.png"
+        fig.savefig(path, dpi=110)
+        written.append(path)
     return written

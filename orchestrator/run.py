@@ -8,12 +8,22 @@ Call order of a run (:func:`run_scenario`)::
     master.run(n_steps, events, observers)  Summary, Recorder, VehicleLost, Progress observe
     write_csv / write_summary / write_plots into ``out``   (also after a failed or lost run)
 
-``engine="inprocess"`` runs every SSD component as a component object in this process
+``engine="inprocess"`` runs every project component as a component object in this process
 (:class:`.slaves.InProcessSlave`; the component is the registry entry of the source's stem,
-``resources/plant.fmu`` -> ``plant``). ``engine="cosim"`` runs each as its FMU through fmpy
-(:class:`.slaves.fmu.FmuSlave`, located by :func:`.slaves.locate.locate_fmu`); the SSD's
-parameter sets and the scenario's parameters become the FMUs' start values. Both give the same
-time series. Nothing here prints: ``quadfdi run`` (:func:`command`) prints the summary.
+``resources/plant.fmu`` -> ``plant``, or the one a project FMU was built from).
+``engine="cosim"`` runs each as its FMU through fmpy (:class:`.slaves.fmu.FmuSlave`, located by
+:func:`.slaves.locate.locate_fmu`); the SSD's parameter sets and the scenario's parameters
+become the FMUs' start values. Both give the same time series. A foreign FMU (one the project
+did not build) runs as an FMU with either engine: ``inprocess`` then means "our components in
+this process, beside the foreign FMUs".
+
+The results fit the system: with the quadrotor's ``plant`` or ``detector`` its summary
+(:class:`.observers.Summary`: fault, detection, alarms, tracking) and plots
+(:func:`.plots.write_plots`); any other system gets the statistics of its recorded outputs
+(:class:`.observers.SignalSummary`) and one plot panel per output
+(:func:`.plots.write_signal_plots`). ``record`` (or the scenario's ``record``) chooses the
+outputs recorded, summarized and plotted. Nothing here prints: ``quadfdi run``
+(:func:`command`) prints the summary.
 """
 from __future__ import annotations
 
@@ -23,18 +33,18 @@ from typing import Callable, Mapping, Sequence
 
 from .errors import InputFileError, NotAvailableError, QuadfdiError
 from .master import GAUSS_SEIDEL, JACOBI, Master, RunResult
-from .observers import (Progress, Recorder, Summary, VehicleLost, fault_intervals, fault_of,
-                        gust_intervals, write_csv, write_summary)
+from .observers import (Progress, Recorder, SignalSummary, Summary, VehicleLost,
+                        fault_intervals, fault_of, gust_intervals, write_csv, write_summary)
 from .paths import SCENARIO_DIR, resolve, shipped
-from .scenario import Scenario, load_scenario
-from .system.ssd import check_connectors
+from .scenario import Scenario, check_record, check_system, connector_problems, load_scenario
 from .text import fmt
 
 __all__ = ["ENGINES", "build_master", "prepare_fmus", "run_scenario", "format_summary",
-           "check_scenarios", "create_command_parser", "create_check_parser"]
+           "check_scenarios", "is_quadrotor", "create_command_parser", "create_check_parser"]
 
 ENGINES = ("inprocess", "cosim")
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_CRASHED = 0, 1, 2, 3
+_SHOWN = 4  # recorded outputs named in the printed summary of a system that is no quadrotor
 _STATUS_EXIT = {"completed": EXIT_OK, "failed": EXIT_FAILED, "crashed": EXIT_CRASHED}
 
 
@@ -54,27 +64,50 @@ def prepare_fmus(scenario: Scenario, fmu_dir: Path | None = None) -> list[Path]:
 def build_master(scenario: Scenario, method: str = JACOBI,
                  order: Sequence[str] | None = None, engine: str = "inprocess",
                  fmu_dir: Path | None = None) -> Master:
-    """The master for ``scenario``: one slave per SSD element (a component object, or with
-    ``engine="cosim"`` its FMU), its parameters, the SSD's connections. The SSD's connectors must
-    agree with the component classes."""
+    """The master for ``scenario``: one slave per SSD element (a project component object, or
+    with ``engine="cosim"`` its FMU; a foreign FMU as an FMU with either engine), its
+    parameters, the SSD's connections. The SSD's connectors must agree with the components'
+    variables (:func:`.scenario.check_system`)."""
     from .slaves import InProcessSlave
+    from .slaves.locate import fmu_slave, locate_fmu
 
+    check_system(scenario)
     system = scenario.system
-    for m in check_connectors(system, scenario.classes, complete=False):
-        raise InputFileError(system.file, f"Component[{m.element}].Connector[{m.connector}]",
-                             m.in_ssd, f"{m.aspect}: the component class has {m.in_class!r}")
-    if engine == "cosim":
-        from .slaves.locate import fmu_slaves
+    foreign = getattr(scenario, "fmus", None) or {}
 
-        slaves = fmu_slaves(scenario, fmu_dir)
-    else:
-        # the Params with the SSD's parameter bindings and then the scenario's parameters
-        slaves = [InProcessSlave(e.name, scenario.classes[e.name], scenario.params.get(e.name))
-                  for e in system.elements]
+    def as_fmu(e) -> bool:
+        return engine == "cosim" or e.name in foreign
+
+    for e in system.elements:  # every file first: a missing one is a bad input, not a failure
+        if as_fmu(e) and e.name not in foreign:
+            locate_fmu(system, e, fmu_dir)
+    slaves = []
+    try:
+        for e in system.elements:
+            if as_fmu(e):
+                slaves.append(fmu_slave(scenario, e, fmu_dir))
+            else:
+                # the Params with the SSD's parameter bindings and then the scenario's parameters
+                slaves.append(InProcessSlave(e.name, scenario.classes[e.name],
+                                             scenario.params.get(e.name)))
+    except BaseException:
+        for s in slaves:
+            s.terminate()
+        raise
     try:
         return Master(slaves, system.connections, scenario.step_size, method=method, order=order)
     except ValueError as e:  # a bad method or order: the caller's choice, not a bug
+        for s in slaves:
+            s.terminate()
         raise QuadfdiError(str(e)) from None
+
+
+def is_quadrotor(scenario: Scenario) -> bool:
+    """The system has the quadrotor's ``plant`` or its ``detector`` (the closed loop, with any
+    controller, or the open loop of plant, trajectory and wind): it gets the quadrotor's summary
+    and plots."""
+    names = {e.name for e in scenario.system.elements}
+    return bool({"plant", "detector"} & names)
 
 
 def run_scenario(path: str | Path, engine: str = "inprocess", out: str | Path | None = None,
@@ -82,31 +115,41 @@ def run_scenario(path: str | Path, engine: str = "inprocess", out: str | Path | 
                  registry: Mapping[str, type] | Callable[[str], type] | None = None,
                  method: str = JACOBI, order: Sequence[str] | None = None,
                  output_interval: int = 1, plots: bool = True,
-                 fmu_dir: str | Path | None = None) -> dict:
-    """Run the scenario at ``path``; return its summary (see :class:`.observers.Summary`).
+                 fmu_dir: str | Path | None = None,
+                 record: Sequence[str] | None = None) -> dict:
+    """Run the scenario at ``path``; return its summary (see :class:`.observers.Summary`, or
+    for a system that is not the quadrotor :class:`.observers.SignalSummary`).
 
     With ``out`` the folder gets ``results.csv`` (outputs every ``output_interval`` steps),
     ``summary.json`` and, with ``plots``, PNG plots. Unless ``quiet``, a progress bar is drawn
     on a terminal. ``registry`` maps SSD source stems to component classes (tests use mocks).
-    ``wall_time`` and ``real_time_factor`` measure initialization and stepping only.
+    ``record``: the ``component.output`` names to record, summarize and plot (default the
+    scenario's ``record``, else every output). ``wall_time`` and ``real_time_factor`` measure
+    initialization and stepping only.
     """
     if engine not in ENGINES:
         raise NotAvailableError(f"engine {engine!r} is not allowed: one of {', '.join(ENGINES)}")
     scenario = load_scenario(path, registry)
+    if record is not None:
+        record = check_record("--record", "record", list(record), scenario.tables)
+    else:
+        record = scenario.record
     fmu_dir = Path(fmu_dir) if fmu_dir is not None else None
     if engine == "cosim":
         prepare_fmus(scenario, fmu_dir)
     master = build_master(scenario, method, order, engine, fmu_dir)
 
     names = {e.name for e in scenario.system.elements}
+    quadrotor = is_quadrotor(scenario)
     traj = scenario.params.get("trajectory")
     waypoints = _waypoints(traj)
     final = (waypoints[-1][1:] if waypoints else None)
-    summary = Summary(fault_of(scenario.events), final)
-    observers: list = [summary]
+    summary = Summary(fault_of(scenario.events), final) if quadrotor else None
+    signals = SignalSummary(record) if not quadrotor or record is not None else None
+    observers: list = [o for o in (summary, signals) if o is not None]
     recorder = None
     if out is not None:  # without files to write, keep no recording
-        recorder = Recorder(output_interval=output_interval)
+        recorder = Recorder(record, output_interval=output_interval)
         observers.append(recorder)
     if "plant" in names:
         observers.append(VehicleLost())
@@ -114,7 +157,9 @@ def run_scenario(path: str | Path, engine: str = "inprocess", out: str | Path | 
         observers.append(Progress())
     result: RunResult = master.run(scenario.n_steps, scenario.events, observers)
 
-    report = dict(summary.result)
+    report = dict(summary.result) if summary is not None else dict(signals.result)
+    if summary is not None and signals is not None:
+        report["variables"] = signals.result["variables"]
     report["wall_time"] = result.wall_time
     report["real_time_factor"] = (result.stop_time - master.start_time) / result.wall_time \
         if result.wall_time > 0 else None
@@ -129,13 +174,17 @@ def run_scenario(path: str | Path, engine: str = "inprocess", out: str | Path | 
         write_csv(recorder, out / "results.csv")
         files = ["results.csv", "summary.json"]
         if plots:
-            from .plots import write_plots
+            from .plots import write_plots, write_signal_plots
 
-            written = write_plots(recorder, out, waypoints=waypoints,
-                                  faults=fault_intervals(scenario.events, result.stop_time),
-                                  gusts=gust_intervals(scenario.params.get("wind"),
-                                                       scenario.events, result.stop_time),
-                                  title=scenario.description or Path(path).stem)
+            title = scenario.description or Path(path).stem
+            if quadrotor:
+                written = write_plots(recorder, out, waypoints=waypoints,
+                                      faults=fault_intervals(scenario.events, result.stop_time),
+                                      gusts=gust_intervals(scenario.params.get("wind"),
+                                                           scenario.events, result.stop_time),
+                                      title=title)
+            else:
+                written = write_signal_plots(recorder, out, title=title)
             files += [p.name for p in written]
         report["files"] = files
         write_summary(report, out / "summary.json")
@@ -158,6 +207,27 @@ def format_summary(s: dict) -> str:
         parts[-1] += f" ({s['reason']})"
     if s.get("error"):
         parts[-1] += f" ({s['error']})"
+
+    def num(x, unit, spec=".3g"):
+        return fmt(x, spec, unit, missing="n/a")
+
+    if "tracking" not in s:  # not the quadrotor: the recorded outputs
+        stats = s.get("variables") or {}
+        shown = []
+        for name, v in list(stats.items())[:_SHOWN]:
+            if "min" in v:
+                shown.append(f"{name} in [{v['min']:.4g}, {v['max']:.4g}], final "
+                             f"{v['final']:.6g}")
+            else:
+                shown.append(f"{name} final {v['final']!r}, {v['changes']} changes")
+        more = len(stats) - len(shown)
+        parts.append(f"{len(stats)} output{'s' if len(stats) != 1 else ''} recorded"
+                     + (": " + ", ".join(shown) if shown else "")
+                     + (f" (and {more} more in summary.json)" if more > 0 else ""))
+        rtf = s.get("real_time_factor")
+        parts.append(f"{s.get('steps', 0)} steps in {num(s.get('wall_time'), 's')} "
+                     f"({num(rtf, 'x real time', '.2f')})")
+        return "; ".join(parts) + "."
     f = s.get("fault")
     if f:
         d = s.get("detection")
@@ -169,10 +239,6 @@ def format_summary(s: dict) -> str:
     alarms = s.get("alarms") or []
     parts.append(f"{len(alarms)} alarm interval{'s' if len(alarms) != 1 else ''}")
     tr = s.get("tracking") or {}
-
-    def num(x, unit, spec=".3g"):
-        return fmt(x, spec, unit, missing="n/a")
-
     parts.append(f"tracking error RMS {num(tr.get('rms'), 'm')}, max {num(tr.get('max'), 'm')}, "
                  f"final {num(tr.get('final'), 'm')}"
                  + (f", max after fault {num(tr.get('max_after_fault'), 'm')}"
@@ -185,11 +251,12 @@ def format_summary(s: dict) -> str:
 
 def check_scenarios(paths: Sequence[str | Path]) -> list[tuple[Path, Scenario | None, list]]:
     """``(path, scenario, problems)`` for each scenario file: problems are the SSD connectors
-    that disagree with the component classes (a bad file raises InputFileError)."""
+    that disagree with the components' variables, as :class:`InputFileError` (a run refuses
+    the first of them; a bad file raises InputFileError)."""
     out = []
     for path in paths:
         scenario = load_scenario(path)
-        out.append((Path(path), scenario, check_connectors(scenario.system, scenario.classes)))
+        out.append((Path(path), scenario, connector_problems(scenario)))
     return out
 
 
@@ -216,6 +283,9 @@ def create_command_parser(parser) -> None:
     parser.add_argument("--fmu-dir", type=Path, default=None,
                         help="folder of the project's FMUs (default: build/fmus of the "
                         "checkout, or $QUADFDI_FMU_DIR)")
+    parser.add_argument("--record", default=None, metavar="C.OUT,...",
+                        help="the outputs to record, summarize and plot, as component.output, "
+                        "comma-separated (default: the scenario's record, else every output)")
     parser.set_defaults(command=command)
 
 
@@ -229,10 +299,26 @@ def command(args) -> int:
     summary = run_scenario(args.scenario, engine=args.engine, out=out, quiet=args.quiet,
                            method=args.method, output_interval=args.output_interval,
                            plots=not args.no_plots, fmu_dir=args.fmu_dir,
-                           order=args.order.split(",") if args.order else None)
+                           order=args.order.split(",") if args.order else None,
+                           record=_names(args.record) if args.record is not None else None)
     if not args.quiet:
         print(format_summary(summary))
     return _STATUS_EXIT.get(summary["status"], EXIT_FAILED)
+
+
+def _names(text: str) -> list[str]:
+    """``a.x,b.y[2]`` -> ``["a.x", "b.y[2]"]`` (a comma inside brackets, as in ``L[3,7]``,
+    stays)."""
+    out, depth, cur = [], 0, ""
+    for ch in text:
+        depth += (ch == "[") - (ch == "]")
+        if ch == "," and depth == 0:
+            out.append(cur.strip())
+            cur = ""
+        else:
+            cur += ch
+    out.append(cur.strip())
+    return [n for n in out if n] or [text]
 
 
 def create_check_parser(parser) -> None:
@@ -243,14 +329,19 @@ def create_check_parser(parser) -> None:
 
 
 def check_command(args) -> int:
-    """0 every file checks out, 2 a connector disagrees (a bad file raises: exit 2)."""
+    """0 every file checks out, 2 a connector disagrees (a bad file raises: exit 2): the checks
+    of ``quadfdi run`` before it builds or runs anything."""
     status = EXIT_OK
     paths = [resolve(p, SCENARIO_DIR) for p in args.scenario]
     for path, scenario, problems in check_scenarios(paths):
         for m in problems:
-            print(f"{scenario.system.file}: {m}", file=sys.stderr)
+            print(str(m), file=sys.stderr)
             status = EXIT_INPUT
         if not problems:
             print(f"{path}: ok ({scenario.n_steps} steps of {scenario.step_size:g} s, "
                   f"{len(scenario.events)} events, system {scenario.system.file})")
+            for name, table in scenario.tables.items():
+                what = "foreign FMU, checked against" if name in scenario.fmus else \
+                    "project component, checked against its class"
+                print(f"  {name}: {what} {table.label}")
     return status

@@ -4,7 +4,9 @@
   :func:`write_csv` writes them as ``results.csv``;
 * :class:`VehicleLost` stops the run when the plant tilts past 90 deg, goes below the ground or
   its state stops being finite;
-* :class:`Summary` computes ``summary.json`` from every step (:func:`write_summary`);
+* :class:`Summary` computes the quadrotor's ``summary.json`` from every step
+  (:func:`write_summary`), :class:`SignalSummary` that of any other system: statistics of the
+  recorded outputs;
 * :class:`Progress` draws the progress bar on a terminal.
 
 Observers read the elements by their SSD names ``plant``, ``trajectory``, ``detector``
@@ -13,7 +15,9 @@ Observers read the elements by their SSD names ``plant``, ``trajectory``, ``dete
 from .progress import Progress, ProgressBar
 from .recorder import Recorder, write_csv
 from .stop import STATE_OUTPUTS, VehicleLost
+from .signals import SignalSummary
 from .summary import Summary, fault_intervals, fault_of, gust_intervals, write_summary
 
 __all__ = ["Progress", "ProgressBar", "Recorder", "write_csv", "VehicleLost", "STATE_OUTPUTS",
-           "Summary", "write_summary", "fault_of", "fault_intervals", "gust_intervals"]
+           "Summary", "SignalSummary", "write_summary", "fault_of", "fault_intervals",
+           "gust_intervals"]

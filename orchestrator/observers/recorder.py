@@ -112,13 +112,28 @@ class Recorder(Observer):
 
 def write_csv(recorder: Recorder, path: str | Path) -> Path:
     """Write the recording as CSV: a ``time`` column (s) then one column per ``slave.output``;
-    Integer outputs as integers, reals with full precision."""
+    reals with full precision, Integer and Enumeration outputs as integers, Booleans as 1 / 0,
+    Strings quoted (RFC 4180: a quote inside doubled)."""
     path = Path(path)
-    ints = [n + 1 for n, t in enumerate(recorder.types) if t == "Integer"]
+    ints = [n + 1 for n, t in enumerate(recorder.types) if t in ("Integer", "Enumeration",
+                                                                  "Boolean")]
+    strings = [n + 1 for n, t in enumerate(recorder.types) if t == "String"]
     with path.open("w", encoding="utf-8", newline="") as f:
-        f.write(",".join(["time", *recorder.names]) + "\n")
+        f.write(",".join(["time", *(_quoted(n) if "," in n or '"' in n else n
+                                    for n in recorder.names)]) + "\n")
         for row in recorder.rows():
             for c in ints:
                 row[c] = int(row[c])
-            f.write(",".join(map(repr, row)) + "\n")
+            if strings:
+                text = [repr(v) for v in row]
+                for c in strings:
+                    text[c] = _quoted(row[c])
+                f.write(",".join(text) + "\n")
+            else:
+                f.write(",".join(map(repr, row)) + "\n")
     return path
+
+
+def _quoted(text: str) -> str:
+    return '"' + str(text).replace('"', '""') + '"'
+

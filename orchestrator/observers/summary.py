@@ -10,7 +10,7 @@ from typing import Any, Iterable, Sequence
 from ..master import Observer, RunInfo, RunResult
 
 __all__ = ["Summary", "write_summary", "fault_of", "fault_intervals", "gust_intervals",
-           "finite_or_none"]
+           "finite_or_none", "run_fields"]
 
 
 def fault_of(events: Iterable[Any], plant: str = "plant") -> dict | None:
@@ -70,10 +70,25 @@ def gust_intervals(wind_params: Any = None, events: Iterable[Any] = (), end: flo
     return sorted(set(out))
 
 
+def run_fields(result: RunResult) -> dict[str, Any]:
+    """How a run ended, the first fields of every summary: ``status``; ``reason`` (why an
+    observer stopped it, or a slave's termination request); ``error`` (failed); ``stop_time``
+    (s); ``steps``."""
+    out: dict[str, Any] = {"status": result.status}
+    if result.status == "crashed" or result.reason:
+        out["reason"] = result.reason
+    if result.status == "failed":
+        out["error"] = str(result.error)
+    out["stop_time"] = round(result.stop_time, 9)
+    out["steps"] = result.steps
+    return out
+
+
 class Summary(Observer):
     """The figures of merit of a run, from every step; ``result`` after ``finish``.
 
-    Fields: ``status`` (completed | crashed | failed), ``reason`` (crashed), ``error`` (failed),
+    Fields: ``status`` (completed | crashed | failed), ``reason`` (crashed, or a slave's
+    termination request), ``error`` (failed),
     ``stop_time`` (s), ``steps``; ``fault`` {onset s, rotor, severity} or null; ``detection``
     {time s, delay s, rotor}: the first time at or after the onset with detector.fault == 1 and
     detector.rotor != 0, or null; ``alarms``: [[t_on, t_off], ...] with detector.fault == 1
@@ -140,13 +155,7 @@ class Summary(Observer):
             # k dt carries binary round-off (3.0220000000000002); 1e-9 s is far below any step
             return round(t0 + k * dt, 9)
 
-        out: dict[str, Any] = {"status": result.status}
-        if result.status == "crashed":
-            out["reason"] = result.reason
-        if result.status == "failed":
-            out["error"] = str(result.error)
-        out["stop_time"] = round(result.stop_time, 9)
-        out["steps"] = result.steps
+        out = run_fields(result)
         out["fault"] = self.fault
         onset_k = None
         if self.fault is not None:

@@ -1,35 +1,53 @@
 """An FMI 2.0 co-simulation FMU as a slave of the master, over fmpy's ``FMU2Slave``.
 
-Same interface and call order as :class:`.inprocess.InProcessSlave` (see :mod:`.base`). Values go
-through preallocated ctypes arrays and fmpy's raw FMI functions, one ``fmi2Get/SetReal`` and one
-``...Integer`` call per batch: fmpy's convenience methods build new arrays on every call, which
-costs more than the FMU's own step at 1 ms. Every log message of the instance is kept; a call
-that returns fmi2Error, fmi2Discard or fmi2Fatal raises :class:`..errors.SlaveError` carrying them,
-the call and the time of the step it belongs to (every status goes through :meth:`FmuSlave._check`).
+Same interface and call order as :class:`.inprocess.InProcessSlave` (see :mod:`.base`). The
+variables are the model description's (:class:`..system.variables.VariableTable`); each FMI type
+is read and written with its own call: ``fmi2Get/SetReal`` (Real), ``...Integer`` (Integer and
+Enumeration, as the standard says), ``...Boolean`` (Boolean; Python ``bool`` on this side) and
+``...String`` (String; Python ``str``, UTF-8). Values go through preallocated ctypes arrays and
+fmpy's raw FMI functions, one call per type and batch: fmpy's convenience methods build new
+arrays on every call, which costs more than the FMU's own step at 1 ms.
+
+Every log message of the instance is kept; a call that returns fmi2Error, fmi2Discard or
+fmi2Fatal raises :class:`..errors.SlaveError` naming the FMU, the call, the time of the step it
+belongs to and the FMU's messages (every status goes through :meth:`FmuSlave._check`). The one
+exception is the FMU's request to stop: fmi2DoStep returning fmi2Discard with
+``fmi2GetBooleanStatus(fmi2Terminated)`` true raises :class:`..errors.TerminationRequested`,
+which the master turns into a completed run.
 """
 from __future__ import annotations
 
+import ctypes
 import shutil
 import tempfile
 from pathlib import Path
 from typing import Any, Sequence
 
-from ..errors import SlaveError
+from ..errors import SlaveError, TerminationRequested
+from ..system.variables import VariableTable
 from .base import Slave
 
 __all__ = ["FmuSlave"]
 
 _STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
+# the FMI call family of each type (Enumeration goes through the Integer calls)
+_CALL = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean",
+         "String": "String"}
+_FAMILIES = ("Real", "Integer", "Boolean", "String")
+_FMI2_TERMINATED = 2  # fmi2StatusKind fmi2Terminated
+_FMI2_LAST_SUCCESSFUL_TIME = 2  # fmi2StatusKind fmi2LastSuccessfulTime
 
 
 class FmuSlave(Slave):
-    """One instance of the FMU at ``path`` named ``name``."""
+    """One instance of the FMU at ``path`` named ``name``; ``parameters`` (``{fmi_name:
+    value}``) are set after fmi2SetupExperiment, before initialization."""
 
     def __init__(self, name: str, path: str | Path, parameters: dict[str, Any] | None = None):
         from fmpy import extract, read_model_description
-        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFunctions,
-                               fmi2CallbackFreeMemoryTYPE, fmi2CallbackLoggerTYPE, fmi2Integer,
-                               fmi2Real, fmi2ValueReference)
+        from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE,
+                               fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                               fmi2CallbackLoggerTYPE, fmi2Integer, fmi2Real, fmi2String,
+                               fmi2ValueReference)
         from fmpy.fmi1 import calloc, free
 
         self.name = name
@@ -39,30 +57,35 @@ class FmuSlave(Slave):
         self.messages: list[str] = []
         self._params = dict(parameters or {})
         md = read_model_description(str(self.path))
-        self._vars = {v.name: v for v in md.modelVariables}
-        ins = [v for v in md.modelVariables if v.causality == "input"]
-        outs = [v for v in md.modelVariables if v.causality == "output"]
+        self.table = VariableTable.of_fmu(self.path)
+        self._vars = self.table.variables
+        ins = [v for v in self._vars.values() if v.causality == "input"]
+        outs = [v for v in self._vars.values() if v.causality == "output"]
         self.input_names = tuple(v.name for v in ins)
         self.output_names = tuple(v.name for v in outs)
         self.input_types = tuple(v.type for v in ins)
         self.output_types = tuple(v.type for v in outs)
         self.input_starts = tuple(_start(v) for v in ins)
-        self._in_vr = [v.valueReference for v in ins]
-        self._out_vr = [v.valueReference for v in outs]
-        # output batches: positions of Real and Integer outputs, with their value arrays
-        self._out_real = [i for i, t in enumerate(self.output_types) if t == "Real"]
-        self._out_int = [i for i, t in enumerate(self.output_types) if t != "Real"]
-        self._real_t, self._int_t, self._vr_t = fmi2Real, fmi2Integer, fmi2ValueReference
-        self._or_vr = (fmi2ValueReference * len(self._out_real))(
-            *[self._out_vr[i] for i in self._out_real])
-        self._or_val = (fmi2Real * len(self._out_real))()
-        self._oi_vr = (fmi2ValueReference * len(self._out_int))(
-            *[self._out_vr[i] for i in self._out_int])
-        self._oi_val = (fmi2Integer * len(self._out_int))()
-        # Real values then Integer values, put back into output order by one permutation
-        where = {i: n for n, i in enumerate(self._out_real + self._out_int)}
+        self._in_vr = [v.value_reference for v in ins]
+        self._vr_t = fmi2ValueReference
+        self._ctype = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean,
+                       "String": fmi2String}
+        # output batches, one per FMI call family: (family, positions, vr array, value array)
+        self._out_batches = []
+        order: list[int] = []
+        for fam in _FAMILIES:
+            pos = [i for i, v in enumerate(outs) if _CALL[v.type] == fam]
+            if pos:
+                self._out_batches.append(
+                    (fam, pos, (fmi2ValueReference * len(pos))(*[outs[i].value_reference
+                                                                 for i in pos]),
+                     (self._ctype[fam] * len(pos))()))
+                order += pos
+        # the values of all batches, concatenated, put back into output order by one permutation
+        where = {i: n for n, i in enumerate(order)}
         self._out_perm = [where[i] for i in range(len(outs))]
-        self._set_cache: dict[tuple, tuple] = {}
+        self._only_real = [b[0] for b in self._out_batches] in ([], ["Real"])
+        self._set_cache: dict[tuple, list] = {}
         extract(str(self.path), unzipdir=self._unzip)
 
         def logger(env, instance, status, category, message):
@@ -80,8 +103,9 @@ class FmuSlave(Slave):
                               modelIdentifier=md.coSimulation.modelIdentifier,
                               instanceName=name)
         f = self._fmu._functions
-        self._get_real, self._get_int = f["fmi2GetReal"], f["fmi2GetInteger"]
-        self._set_real, self._set_int = f["fmi2SetReal"], f["fmi2SetInteger"]
+        self._get = {fam: f[f"fmi2Get{fam}"] for fam in _FAMILIES}
+        self._set = {fam: f[f"fmi2Set{fam}"] for fam in _FAMILIES}
+        self._get_real = self._get["Real"]
         self._do_step = f["fmi2DoStep"]
         self._raw = f
         self._instantiated = False
@@ -113,24 +137,19 @@ class FmuSlave(Slave):
             self.set_parameters(self._params)
 
     def set_parameters(self, values: dict[str, Any]) -> None:
-        reals, ints = [], []
+        batches: dict[str, list] = {}
         for name, value in values.items():
             var = self._vars.get(name)
             if var is None:
                 raise SlaveError(self.name, None, f"no variable {name!r} in {self.path.name}")
-            (reals if var.type == "Real" else ints).append((var.valueReference, value))
-        self._set_batch(reals, ints, "parameters")
-
-    def _set_batch(self, reals, ints, what) -> None:
+            batches.setdefault(_CALL[var.type], []).append((var.value_reference, value))
         c = self._fmu.component
-        if reals:
-            vr = (self._vr_t * len(reals))(*[r[0] for r in reals])
-            val = (self._real_t * len(reals))(*[float(r[1]) for r in reals])
-            self._check(f"fmi2SetReal ({what})", self._set_real(c, vr, len(reals), val))
-        if ints:
-            vr = (self._vr_t * len(ints))(*[r[0] for r in ints])
-            val = (self._int_t * len(ints))(*[int(round(r[1])) for r in ints])
-            self._check(f"fmi2SetInteger ({what})", self._set_int(c, vr, len(ints), val))
+        for fam in _FAMILIES:
+            items = batches.get(fam)
+            if items:
+                vr = (self._vr_t * len(items))(*[r for r, _ in items])
+                val = (self._ctype[fam] * len(items))(*[_to_c(fam, v) for _, v in items])
+                self._check(f"fmi2Set{fam} (parameters)", self._set[fam](c, vr, len(items), val))
 
     def enter_initialization(self) -> None:
         self._check("fmi2EnterInitializationMode",
@@ -140,44 +159,54 @@ class FmuSlave(Slave):
         self._check("fmi2ExitInitializationMode",
                     self._raw["fmi2ExitInitializationMode"](self._fmu.component))
 
+    def _plan(self, indices: Sequence[int]) -> list:
+        plan = []
+        for fam in _FAMILIES:
+            pos = [n for n, i in enumerate(indices) if _CALL[self.input_types[i]] == fam]
+            if pos:
+                plan.append((fam, pos, (self._vr_t * len(pos))(*[self._in_vr[indices[n]]
+                                                                 for n in pos]),
+                             (self._ctype[fam] * len(pos))(), self._set[fam]))
+        return plan
+
     def set_inputs(self, indices: Sequence[int], values: Sequence[Any]) -> None:
         key = tuple(indices)
         plan = self._set_cache.get(key)
         if plan is None:
-            real_pos = [n for n, i in enumerate(indices) if self.input_types[i] == "Real"]
-            int_pos = [n for n, i in enumerate(indices) if self.input_types[i] != "Real"]
-            plan = (real_pos, (self._vr_t * len(real_pos))(*[self._in_vr[indices[n]]
-                                                              for n in real_pos]),
-                    (self._real_t * len(real_pos))(),
-                    int_pos, (self._vr_t * len(int_pos))(*[self._in_vr[indices[n]]
-                                                            for n in int_pos]),
-                    (self._int_t * len(int_pos))())
-            self._set_cache[key] = plan
-        real_pos, rvr, rval, int_pos, ivr, ival = plan
+            plan = self._set_cache[key] = self._plan(indices)
         c = self._fmu.component
-        if real_pos:
-            rval[:] = [float(values[n]) for n in real_pos]
-            st = self._set_real(c, rvr, len(real_pos), rval)
+        for fam, pos, vr, val, setter in plan:
+            if fam == "Real":
+                val[:] = [float(values[n]) for n in pos]
+            elif fam == "Integer":
+                val[:] = [int(round(values[n])) for n in pos]
+            else:
+                val[:] = [_to_c(fam, values[n]) for n in pos]
+            st = setter(c, vr, len(pos), val)
             if st > 1:
-                self._check("fmi2SetReal", st)
-        if int_pos:
-            ival[:] = [int(round(values[n])) for n in int_pos]
-            st = self._set_int(c, ivr, len(int_pos), ival)
-            if st > 1:
-                self._check("fmi2SetInteger", st)
+                self._check(f"fmi2Set{fam}", st)
 
     def get_all_outputs(self) -> list:
         c = self._fmu.component
-        if self._out_real:
-            st = self._get_real(c, self._or_vr, len(self._out_real), self._or_val)
+        if self._only_real:  # the common case: one batch, already in output order
+            if not self._out_batches:
+                return []
+            _, pos, vr, val = self._out_batches[0]
+            st = self._get_real(c, vr, len(pos), val)
             if st > 1:
                 self._check("fmi2GetReal", st)
-        if not self._out_int:
-            return self._or_val[:]
-        st = self._get_int(c, self._oi_vr, len(self._out_int), self._oi_val)
-        if st > 1:
-            self._check("fmi2GetInteger", st)
-        both = self._or_val[:] + self._oi_val[:]
+            return val[:]
+        both: list = []
+        for fam, pos, vr, val in self._out_batches:
+            st = self._get[fam](c, vr, len(pos), val)
+            if st > 1:
+                self._check(f"fmi2Get{fam}", st)
+            if fam == "Boolean":
+                both += [v != 0 for v in val]
+            elif fam == "String":
+                both += [(v or b"").decode("utf-8", "replace") for v in val]
+            else:
+                both += val[:]
         return [both[j] for j in self._out_perm]
 
     def get_outputs(self, indices: Sequence[int]) -> list:
@@ -188,7 +217,27 @@ class FmuSlave(Slave):
         self._t = t
         st = self._do_step(self._fmu.component, t, dt, 1)
         if st > 1:
+            if st == 2 and self._terminated():
+                last = self._last_successful_time()
+                msg = "; ".join(self.messages[-5:])
+                raise TerminationRequested(
+                    self.name, t, "fmi2DoStep returned fmi2Discard and fmi2GetBooleanStatus("
+                    "fmi2Terminated) is true" + (f" (last successful time {last:.9g} s)"
+                                                 if last is not None else "")
+                    + (f": {msg}" if msg else ""))
             self._check("fmi2DoStep", st)
+
+    def _terminated(self) -> bool:
+        value = self._ctype["Boolean"](0)
+        st = self._raw["fmi2GetBooleanStatus"](self._fmu.component, _FMI2_TERMINATED,
+                                               ctypes.byref(value))
+        return st <= 1 and bool(value.value)
+
+    def _last_successful_time(self) -> float | None:
+        value = self._ctype["Real"](0.0)
+        st = self._raw["fmi2GetRealStatus"](self._fmu.component, _FMI2_LAST_SUCCESSFUL_TIME,
+                                            ctypes.byref(value))
+        return value.value if st <= 1 else None
 
     # --- FMU state (canGetAndSetFMUstate, canSerializeFMUstate) ------------------------------
     def save_state(self):
@@ -229,6 +278,18 @@ class FmuSlave(Slave):
 
 
 def _start(v) -> Any:
-    if v.start is None:
-        return 0 if v.type != "Real" else 0.0
-    return float(v.start) if v.type == "Real" else int(float(v.start))
+    """An input's start value in the slaves' form (the type's zero when none is declared)."""
+    if v.start is not None:
+        return v.start
+    return {"Real": 0.0, "Boolean": False, "String": ""}.get(v.type, 0)
+
+
+def _to_c(family: str, value: Any) -> Any:
+    """``value`` as the ctypes value of the FMI call family."""
+    if family == "Real":
+        return float(value)
+    if family == "Integer":
+        return int(round(value))
+    if family == "Boolean":
+        return 1 if value else 0
+    return str(value).encode("utf-8")
