@@ -34,7 +34,7 @@ _STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 _CALL = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean",
          "String": "String"}
 _FAMILIES = ("Real", "Integer", "Boolean", "String")
-_FMI2_TERMINATED = 2  # fmi2StatusKind fmi2Terminated
+_FMI2_TERMINATED = 3  # fmi2StatusKind fmi2Terminated
 _FMI2_LAST_SUCCESSFUL_TIME = 2  # fmi2StatusKind fmi2LastSuccessfulTime
 
 
