@@ -409,3 +409,18 @@ def test_check_names_what_each_component_was_checked_against(typed_fmu, tmp_path
     assert "ok (10 steps of 0.1 s, 0 events" in out
     assert "  a: foreign FMU, checked against typed_model.fmu (modelDescription.xml)" in out
     assert "  b: foreign FMU" in out
+
+
+def test_a_missing_variable_is_named_before_the_first_step(typed_fmu):
+    """The master's own error path (not the scenario's checks): the message names the variable
+    and the FMU, with no time yet."""
+    from quadfdi.orchestrator.errors import SlaveError
+    from quadfdi.orchestrator.slaves.fmu import FmuSlave
+
+    slave = FmuSlave("a", typed_fmu, {"zz": 1.0})
+    try:
+        with pytest.raises(SlaveError) as e:
+            slave.setup(0.0, 1.0)
+    finally:
+        slave.terminate()
+    assert str(e.value) == "slave 'a' failed before the first step: no variable 'zz' in typed.fmu"

@@ -455,8 +455,9 @@ def check_connectors(system: SystemStructure, classes: Mapping[str, Any],
 
     ``classes`` maps element names to component classes or :class:`.variables.VariableTable`
     (an FMU's model description); elements without one are skipped. Each SSD input/output
-    connector must be a variable of the same kind (causality), type and unit (a connector
-    without a unit takes the variable's); with ``complete`` every input and output of the
+    connector must be a variable of the same kind (causality), type and unit (where both
+    declare one: a connector without a unit takes the variable's, a variable without one, as
+    pythonfmu writes them, the connector's); with ``complete`` every input and output of the
     table must also have a connector. Returns the disagreements (empty when they agree).
     """
     from .variables import VariableTable
@@ -481,7 +482,7 @@ def check_connectors(system: SystemStructure, classes: Mapping[str, Any],
                 out.append(ConnectorMismatch(el.name, c.name, "kind", c.kind, var.causality))
             if var.type != c.type:
                 out.append(ConnectorMismatch(el.name, c.name, "type", c.type, var.type))
-            elif var.type == "Real" and c.unit and var.unit != c.unit:
+            elif var.type == "Real" and c.unit and var.unit and var.unit != c.unit:
                 out.append(ConnectorMismatch(el.name, c.name, "unit", c.unit, var.unit))
         if complete:
             for name, var in variables.items():

@@ -13,7 +13,7 @@ ssv:Integer for an Integer), in its unit (an omitted unit means the parameter's 
 its range (``params.check_ranges``). For any other FMU (:func:`check_parameter_sets`) the same
 against its model description (:class:`.variables.VariableTable`): a parameter or input that is
 not constant, of its type (ssv:Enumeration by item name, or ssv:Integer by item value), in its
-unit, within its declared ``min``/``max``. Sets apply in binding order; a later set wins. The
+unit (where the FMU declares one), within its declared ``min``/``max``. Sets apply in binding order; a later set wins. The
 project's own sets are generated from the Params defaults by :mod:`.parameter_sets`.
 
 Every problem is an :class:`InputFileError` naming the file, the element (with its line), the
@@ -246,10 +246,9 @@ def check_parameter_sets(sets: Sequence[ParameterSet], table: Any, component: st
                 raise InputFileError(pset.file, p.where, f"ssv:{p.type} {p.value!r}",
                                      f"ssv:{var.type} ({component}.{p.name} is "
                                      f"{_article(var.type)})")
-            if p.unit and p.unit != var.unit:
+            if p.unit and var.unit and p.unit != var.unit:  # a variable without a unit: any
                 raise InputFileError(pset.file, p.where + ".Real.unit", p.unit,
-                                     f"{var.unit!r}, the unit of {component}.{p.name}"
-                                     if var.unit else f"no unit ({component}.{p.name} has none)")
+                                     f"{var.unit!r}, the unit of {component}.{p.name}")
             value, allowed = check_value(var, value, f"{component}.{p.name}")
             if allowed is not None:
                 raise InputFileError(pset.file, f"{p.where}.{p.type}.value", p.value, allowed)
