@@ -12,8 +12,11 @@ Every log message of the instance is kept; a call that returns fmi2Error, fmi2Di
 fmi2Fatal raises :class:`..errors.SlaveError` naming the FMU, the call, the time of the step it
 belongs to and the FMU's messages (every status goes through :meth:`FmuSlave._check`). The one
 exception is the FMU's request to stop: fmi2DoStep returning fmi2Discard with
-``fmi2GetBooleanStatus(fmi2Terminated)`` true raises :class:`..errors.TerminationRequested`,
-which the master turns into a completed run.
+``fmi2GetBooleanStatus(fmi2Terminated)`` true, and no message of status error or fatal logged
+in that step, raises :class:`..errors.TerminationRequested`, which the master turns into a
+completed run. The condition on the log is needed because pythonfmu 0.7 reports
+fmi2Terminated after every discarded step, also when its model refused an input (our FMUs
+log that refusal as an error).
 """
 from __future__ import annotations
 
@@ -88,9 +91,13 @@ class FmuSlave(Slave):
         self._set_cache: dict[tuple, list] = {}
         extract(str(self.path), unzipdir=self._unzip)
 
+        self._errors_logged = 0  # messages of status error or fatal so far
+
         def logger(env, instance, status, category, message):
             text = message.decode("utf-8", "replace") if message else ""
             self.messages.append(f"[{_STATUS[status] if 0 <= status < 6 else status}] {text}")
+            if status in (3, 4):
+                self._errors_logged += 1
 
         self._callbacks = fmi2CallbackFunctions()
         self._logger = fmi2CallbackLoggerTYPE(logger)
@@ -215,9 +222,10 @@ class FmuSlave(Slave):
 
     def do_step(self, t: float, dt: float) -> None:
         self._t = t
+        errors = self._errors_logged
         st = self._do_step(self._fmu.component, t, dt, 1)
         if st > 1:
-            if st == 2 and self._terminated():
+            if st == 2 and self._errors_logged == errors and self._terminated():
                 last = self._last_successful_time()
                 msg = "; ".join(self.messages[-5:])
                 raise TerminationRequested(

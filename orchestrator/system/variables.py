@@ -167,12 +167,16 @@ def _number(text) -> float | None:
 
 
 def _start(kind: str, text) -> Any:
+    """A start attribute in the slaves' form (None when absent or unreadable)."""
     if text is None:
         return None
-    if kind == "Real":
-        return float(text)
-    if kind in ("Integer", "Enumeration"):
-        return int(text)
+    try:
+        if kind == "Real":
+            return float(text)
+        if kind in ("Integer", "Enumeration"):
+            return int(float(text))
+    except (TypeError, ValueError):
+        return None
     if kind == "Boolean":
         return str(text).strip() in ("true", "1")
     return str(text)
