@@ -60,7 +60,7 @@ class FmuSlave(Slave):
         self.messages: list[str] = []
         self._params = dict(parameters or {})
         md = read_model_description(str(self.path))
-        self.table = VariableTable.of_fmu(self.path)
+        self.table = VariableTable.of_model_description(md, self.path)
         self._vars = self.table.variables
         ins = [v for v in self._vars.values() if v.causality == "input"]
         outs = [v for v in self._vars.values() if v.causality == "output"]

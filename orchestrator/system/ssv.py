@@ -13,8 +13,9 @@ ssv:Integer for an Integer), in its unit (an omitted unit means the parameter's 
 its range (``params.check_ranges``). For any other FMU (:func:`check_parameter_sets`) the same
 against its model description (:class:`.variables.VariableTable`): a parameter or input that is
 not constant, of its type (ssv:Enumeration by item name, or ssv:Integer by item value), in its
-unit (where the FMU declares one), within its declared ``min``/``max``. Sets apply in binding order; a later set wins. The
-project's own sets are generated from the Params defaults by :mod:`.parameter_sets`.
+unit (where the FMU declares one), within its declared ``min``/``max``. Sets apply in binding
+order; a later set wins. The project's own sets are generated from the Params defaults by
+:mod:`.parameter_sets`.
 
 Every problem is an :class:`InputFileError` naming the file, the element (with its line), the
 value found and what is allowed.

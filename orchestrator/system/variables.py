@@ -130,6 +130,15 @@ class VariableTable:
         except Exception as e:  # noqa: BLE001 - fmpy raises plain Exceptions for bad files
             raise InputFileError(where, "modelDescription.xml", path.name,
                                  f"an FMU with a readable model description ({_one(e)})") from None
+        return cls.of_model_description(md, path, where)
+
+    @classmethod
+    def of_model_description(cls, md: Any, path: str | Path,
+                             where: str | None = None) -> "VariableTable":
+        """The table of an FMU's model description ``md`` (fmpy's ``ModelDescription``) read
+        from ``path``."""
+        path = Path(path)
+        where = where or str(path)
         if md.fmiVersion != "2.0":
             raise InputFileError(where, "modelDescription.xml fmiVersion", md.fmiVersion,
                                  "2.0 (FMI 2.0)")
