@@ -13,8 +13,8 @@
 Each module's ``create_command_parser(parser)`` adds the options (named as the library's
 keyword arguments) and sets ``command``, the function that runs it and returns the exit code.
 
-Exit codes: 0 the run completed (or every file checked out); 1 the run failed (a component raised
-an error) or an FMU build failed; 2 a bad command line, scenario, spec or system file (one line
+Exit codes: 0 the run completed (also when an FMU asked to stop it early), or every file checked
+out; 1 the run failed (a component raised an error) or an FMU build failed; 2 a bad command line, scenario, spec or system file (one line
 on stderr naming the file, the field, the value and what is allowed), or an engine that is not
 available; 3 the run ended early because the vehicle was lost (tilt past 90 deg, below ground,
 non-finite state).

@@ -50,11 +50,14 @@ class SlaveError(QuadfdiError, RuntimeError):
 
 class TerminationRequested(SlaveError):
     """A slave asked to end the simulation (an FMU's fmi2Discard with fmi2Terminated): not a
-    failure; the master ends the run as completed at the start of the step it was asked in
-    (``time``, s)."""
+    failure. ``time`` (s) is the start of the step it was asked in; ``step_completed`` says
+    whether the slave reached that step's end first (its last successful time), in which case
+    the master finishes the step and ends the run there, else at ``time``."""
 
-    def __init__(self, slave: str, time: float | None, message: str):
+    def __init__(self, slave: str, time: float | None, message: str,
+                 step_completed: bool = False):
         self.slave, self.time, self.message = slave, time, message
+        self.step_completed = step_completed
         when = "" if time is None else f" in the step from t = {time:.6g} s"
         QuadfdiError.__init__(self, one_line(f"slave {slave!r} requested termination{when}: "
                                              f"{message}"))

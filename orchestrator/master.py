@@ -20,9 +20,11 @@ Algorithm of :meth:`Master.run`::
 
 A slave raising an exception ends the run with status 'failed' and a :class:`SlaveError`
 (slave, time, message); observers still get ``finish``. A slave that asks to end the simulation
-(:class:`TerminationRequested`: an FMU's fmi2Discard with fmi2Terminated) ends it as 'completed'
-at t_k, the start of the step it asked in (the last communication point every slave reached),
-with the request as ``reason``.
+(:class:`TerminationRequested`: an FMU's fmi2Discard with fmi2Terminated) ends it as 'completed',
+with the request as ``reason``: at t_{k+1} when that slave completed the step first (its last
+successful time is the step's end, as the Reference FMU Stair does: the other slaves finish the
+step, outputs are copied and observed), else at t_k, the last communication point every slave
+reached.
 
 Values keep their FMI type from output to input (float, int, bool, str; an Enumeration as its
 int): a connection must join an output and an input of the same type.
@@ -273,6 +275,7 @@ class Master:
         # step t_{k+1} - t_k, so both masters hand the FMUs the very same doubles
         ns, t0_ns = round(dt * 1e9), round(t0 * 1e9)
         t_next = t0_ns / 1e9
+        stop = None  # a termination request by a slave that completed the step
         for k in range(n_steps):
             t = t_next
             t_next = (t0_ns + (k + 1) * ns) / 1e9
@@ -286,7 +289,12 @@ class Master:
                     next_ev = manipulator.next_step
                 if seidel:
                     for who, step, get, out_groups in sequence:
-                        step(t, h)
+                        try:
+                            step(t, h)
+                        except TerminationRequested as e:
+                            if not e.step_completed:
+                                raise
+                            stop = stop or e
                         outs[who] = get()
                         for src, who, pos, dst, setter in out_groups:
                             o = outs[src]
@@ -297,7 +305,12 @@ class Master:
                             setter(dst, vals)
                 else:
                     for who in slave_range:
-                        steppers[who](t, h)
+                        try:
+                            steppers[who](t, h)
+                        except TerminationRequested as e:
+                            if not e.step_completed:
+                                raise
+                            stop = stop or e
                     for who in slave_range:
                         outs[who] = getters[who]()
                     # one set_inputs per destination: every connected input in one batch
@@ -318,6 +331,8 @@ class Master:
                 reason = f(k1, t1, outs)
                 if reason:
                     return RunResult("crashed", k1, t1, reason=reason)
+            if stop is not None:
+                return RunResult("completed", k1, t1, reason=str(stop))
         return RunResult("completed", n_steps, (t0_ns + n_steps * ns) / 1e9)
 
 

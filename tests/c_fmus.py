@@ -15,6 +15,10 @@ prefix       String par. label = prefix + s + "#" + (k + 1)
 level0       Enum. par.  the level the step count starts from: f = ((e + level0 + k) mod 3) + 1
 stop_after   Integer par after this many steps fmi2DoStep asks to terminate (fmi2Discard,
                          fmi2Terminated), 0: never
+finish_step  Boolean par false: the call after the last step asks, without advancing (last
+                         successful time: its start); true: the last step itself completes and
+                         then asks, as the Reference FMU Stair does (last successful time: its
+                         end)
 x, n, b, s   inputs      Real (m, within [-1000, 1000]), Integer, Boolean, String
 e            input       Enumeration Level: low 1, mid 2, high 3
 y, m, c,     outputs     as above (start values until the first step), and ``steps`` = k + 1
@@ -56,6 +60,7 @@ MODEL_DESCRIPTION = f"""<?xml version="1.0" encoding="UTF-8"?>
     <ScalarVariable name="prefix" valueReference="3" causality="parameter" variability="fixed"><String start="n="/></ScalarVariable>
     <ScalarVariable name="level0" valueReference="4" causality="parameter" variability="fixed"><Enumeration declaredType="Level" start="1"/></ScalarVariable>
     <ScalarVariable name="stop_after" valueReference="5" causality="parameter" variability="fixed"><Integer start="0" min="0"/></ScalarVariable>
+    <ScalarVariable name="finish_step" valueReference="6" causality="parameter" variability="fixed"><Boolean start="false"/></ScalarVariable>
     <ScalarVariable name="x" valueReference="10" causality="input" variability="continuous"><Real start="0" unit="m" min="-1000" max="1000"/></ScalarVariable>
     <ScalarVariable name="n" valueReference="11" causality="input" variability="discrete"><Integer start="0"/></ScalarVariable>
     <ScalarVariable name="b" valueReference="12" causality="input" variability="discrete"><Boolean start="false"/></ScalarVariable>
@@ -70,9 +75,9 @@ MODEL_DESCRIPTION = f"""<?xml version="1.0" encoding="UTF-8"?>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
-      <Unknown index="12" dependencies=""/><Unknown index="13" dependencies=""/>
-      <Unknown index="14" dependencies=""/><Unknown index="15" dependencies=""/>
-      <Unknown index="16" dependencies=""/><Unknown index="17" dependencies=""/>
+      <Unknown index="13" dependencies=""/><Unknown index="14" dependencies=""/>
+      <Unknown index="15" dependencies=""/><Unknown index="16" dependencies=""/>
+      <Unknown index="17" dependencies=""/><Unknown index="18" dependencies=""/>
     </Outputs>
   </ModelStructure>
 </fmiModelDescription>
@@ -88,6 +93,7 @@ typedef struct {
     fmi2CallbackFunctions cb;
     fmi2String name;
     double gain; int offset; int invert; char prefix[64]; int level0; int stop_after;
+    int finish_step;
     double x; int n; int b; char s[64]; int e;
     double y; int m; int c; char label[160]; int f; int steps;
     double time; int terminated;
@@ -146,7 +152,8 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) {
     M *m = (M *)c; size_t i;
     for (i = 0; i < n; i++) switch (vr[i]) {
-        case 2: v[i] = m->invert; break; case 12: v[i] = m->b; break; case 22: v[i] = m->c; break;
+        case 2: v[i] = m->invert; break; case 6: v[i] = m->finish_step; break;
+        case 12: v[i] = m->b; break; case 22: v[i] = m->c; break;
         default: return fmi2Error; }
     return fmi2OK;
 }
@@ -174,7 +181,8 @@ fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]) {
     M *m = (M *)c; size_t i;
     for (i = 0; i < n; i++) switch (vr[i]) {
-        case 2: m->invert = v[i] != 0; break; case 12: m->b = v[i] != 0; break;
+        case 2: m->invert = v[i] != 0; break; case 6: m->finish_step = v[i] != 0; break;
+        case 12: m->b = v[i] != 0; break;
         default: return fmi2Error; }
     return fmi2OK;
 }
@@ -205,6 +213,13 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noPri
     m->c = (m->b != 0) != (m->invert != 0);
     snprintf(m->label, sizeof m->label, "%s%s#%d", m->prefix, m->s, m->steps);
     m->f = ((m->e + m->level0 + m->steps - 1) % 3) + 1;
+    if (m->finish_step && m->stop_after > 0 && m->steps >= m->stop_after) {
+        snprintf(text, sizeof text, "stop_after = %d steps reached at t = %g s", m->stop_after,
+                 m->time);
+        say(m, fmi2OK, text);
+        m->terminated = 1;
+        return fmi2Discard;
+    }
     return fmi2OK;
 }
 fmi2Status fmi2CancelStep(fmi2Component c) { return fmi2Error; }

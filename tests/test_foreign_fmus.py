@@ -140,7 +140,7 @@ def test_the_model_description_is_the_table(typed_fmu):
     assert t.get("e").items == (("low", 1), ("mid", 2), ("high", 3))
     assert t.get("prefix").start == "n=" and t.get("invert").start is False
     assert set(t.settable) == {"gain", "offset", "invert", "prefix", "level0", "stop_after",
-                               "x", "n", "b", "s", "e"}
+                               "finish_step", "x", "n", "b", "s", "e"}
     assert check_value(t.get("e"), "high", "a.e") == (3, None)
     assert check_value(t.get("e"), 4, "a.e")[1] == "an item of a.e: low (1), mid (2), high (3)"
     assert check_value(t.get("b"), 1, "a.b")[1] == "true or false (a.b is a Boolean)"
@@ -257,9 +257,14 @@ def test_an_enumeration_connection_runs_here_and_libcosim_is_refused(typed_fmu, 
         run_libcosim(None, path)
 
 
-def test_a_termination_request_completes_the_run(typed_fmu, tmp_path, capsys):
+@pytest.mark.parametrize("finish_step", [False, True], ids=["before-the-step", "after-it"])
+def test_a_termination_request_completes_the_run(typed_fmu, tmp_path, capsys, finish_step):
+    """Asked at the start of the 4th step (nothing done: the run ends at its start) or at the
+    end of the 3rd (the step counts, as with the Reference FMU Stair): both end at 0.3 s with
+    fmpy's rows."""
     system = write_system(tmp_path / "sys", typed_fmu)
-    path = write_scenario(tmp_path, system, parameters={"a.stop_after": 3},
+    path = write_scenario(tmp_path, system,
+                          parameters={"a.stop_after": 3, "a.finish_step": finish_step},
                           events=[{"time": 0.1, "model": "a", "variable": "x",
                                    "action": "override", "value": 1.0}])
     out = tmp_path / "out"
@@ -274,7 +279,7 @@ def test_a_termination_request_completes_the_run(typed_fmu, tmp_path, capsys):
     ours = read_results(out / "results.csv", _types(load_scenario(path)))
     assert ours["time"] == [0.0, 0.1, 0.2, 0.3]
     ref = fmpy.simulate_fmu(str(typed_fmu), stop_time=1.0, output_interval=STEP,
-                            start_values={"stop_after": 3},
+                            start_values={"stop_after": 3, "finish_step": finish_step},
                             input=np.array([(0.0, 0.0), (0.1, 0.0), (0.1, 1.0), (1.0, 1.0)],
                                            dtype=[("time", np.float64), ("x", np.float64)]),
                             output=["y", "steps"])

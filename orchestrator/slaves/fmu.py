@@ -228,11 +228,13 @@ class FmuSlave(Slave):
             if st == 2 and self._errors_logged == errors and self._terminated():
                 last = self._last_successful_time()
                 msg = "; ".join(self.messages[-5:])
+                # the step counts when the FMU reached its end (to a nanosecond, the clock)
+                done = last is not None and abs(last - (t + dt)) <= 1e-9
                 raise TerminationRequested(
                     self.name, t, "fmi2DoStep returned fmi2Discard and fmi2GetBooleanStatus("
                     "fmi2Terminated) is true" + (f" (last successful time {last:.9g} s)"
                                                  if last is not None else "")
-                    + (f": {msg}" if msg else ""))
+                    + (f": {msg}" if msg else ""), step_completed=done)
             self._check("fmi2DoStep", st)
 
     def _terminated(self) -> bool:
