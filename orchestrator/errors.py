@@ -11,7 +11,8 @@ from ..components.errors import (InputError, LifecycleError, ParameterError, Qua
                                  StateError, StepError, one_line)
 
 __all__ = ["QuadfdiError", "ParameterError", "InputError", "StepError", "StateError",
-           "LifecycleError", "InputFileError", "SlaveError", "NotAvailableError"]
+           "LifecycleError", "InputFileError", "SlaveError", "TerminationRequested",
+           "NotAvailableError"]
 
 
 class InputFileError(QuadfdiError, ValueError):
@@ -51,6 +52,21 @@ class SlaveError(QuadfdiError, RuntimeError):
 
     def __reduce__(self):
         return type(self), (self.slave, self.time, self.message)
+
+
+class TerminationRequested(SlaveError):
+    """A slave asked to end the simulation (an FMU's fmi2Discard with fmi2Terminated): not a
+    failure. ``time`` (s) is the start of the step it was asked in; ``step_completed`` says
+    whether the slave reached that step's end first (its last successful time), in which case
+    the master finishes the step and ends the run there, else at ``time``."""
+
+    def __init__(self, slave: str, time: float | None, message: str,
+                 step_completed: bool = False):
+        self.slave, self.time, self.message = slave, time, message
+        self.step_completed = step_completed
+        when = "" if time is None else f" in the step from t = {time:.6g} s"
+        QuadfdiError.__init__(self, one_line(f"slave {slave!r} requested termination{when}: "
+                                             f"{message}"))
 
 
 class NotAvailableError(QuadfdiError, NotImplementedError):

@@ -19,7 +19,15 @@ Algorithm of :meth:`Master.run`::
         observers see t_{k+1}; one may stop the run (status 'crashed', e.g. the vehicle is lost)
 
 A slave raising an exception ends the run with status 'failed' and a :class:`SlaveError`
-(slave, time, message); observers still get ``finish``.
+(slave, time, message); observers still get ``finish``. A slave that asks to end the simulation
+(:class:`TerminationRequested`: an FMU's fmi2Discard with fmi2Terminated) ends it as 'completed',
+with the request as ``reason``: at t_{k+1} when that slave completed the step first (its last
+successful time is the step's end, as the Reference FMU Stair does: the other slaves finish the
+step, outputs are copied and observed), else at t_k, the last communication point every slave
+reached.
+
+Values keep their FMI type from output to input (float, int, bool, str; an Enumeration as its
+int): a connection must join an output and an input of the same type.
 
 Per step the master only indexes precomputed lists: one ``get_all_outputs`` per slave, one
 ``set_inputs`` per (source, destination) pair of slaves, no name lookups. The master never
@@ -31,7 +39,7 @@ import time as _time
 from dataclasses import dataclass
 from typing import Any, Iterable, Sequence
 
-from .errors import QuadfdiError, SlaveError
+from .errors import QuadfdiError, SlaveError, TerminationRequested
 from .manipulator import ScenarioManipulator
 from .slaves.base import Slave
 
@@ -73,7 +81,9 @@ class RunResult:
     status: str
     steps: int
     stop_time: float
-    reason: str | None = None  # why an observer stopped the run (status 'crashed')
+    # why an observer stopped the run (status 'crashed'), or a slave's termination request
+    # (status 'completed' before the last step)
+    reason: str | None = None
     error: SlaveError | None = None  # status 'failed'
     wall_time: float = 0.0  # s, initialization and stepping
 
@@ -154,6 +164,11 @@ class Master:
                                    f"{ec!r}") from None
             if (d, i) in self._source:
                 raise QuadfdiError(f"connection {se}.{sc} -> {ee}.{ec}: the input is already fed")
+            ot = self.slaves[s].output_types[j]
+            it = self.slaves[d].input_types[i]
+            if ot != it:
+                raise QuadfdiError(f"connection {se}.{sc} -> {ee}.{ec}: {ot} output to {it} "
+                                   "input (a connection joins variables of one type)")
             self._source[(d, i)] = (s, j)
             pos, dst = groups.setdefault((s, d), ([], []))
             pos.append(j)
@@ -260,6 +275,7 @@ class Master:
         # step t_{k+1} - t_k, so both masters hand the FMUs the very same doubles
         ns, t0_ns = round(dt * 1e9), round(t0 * 1e9)
         t_next = t0_ns / 1e9
+        stop = None  # a termination request by a slave that completed the step
         for k in range(n_steps):
             t = t_next
             t_next = (t0_ns + (k + 1) * ns) / 1e9
@@ -273,7 +289,12 @@ class Master:
                     next_ev = manipulator.next_step
                 if seidel:
                     for who, step, get, out_groups in sequence:
-                        step(t, h)
+                        try:
+                            step(t, h)
+                        except TerminationRequested as e:
+                            if not e.step_completed:
+                                raise
+                            stop = stop or e
                         outs[who] = get()
                         for src, who, pos, dst, setter in out_groups:
                             o = outs[src]
@@ -284,7 +305,12 @@ class Master:
                             setter(dst, vals)
                 else:
                     for who in slave_range:
-                        steppers[who](t, h)
+                        try:
+                            steppers[who](t, h)
+                        except TerminationRequested as e:
+                            if not e.step_completed:
+                                raise
+                            stop = stop or e
                     for who in slave_range:
                         outs[who] = getters[who]()
                     # one set_inputs per destination: every connected input in one batch
@@ -294,6 +320,8 @@ class Master:
                         if m:
                             vals = modified(m, dst, vals)
                         setter(dst, vals)
+            except TerminationRequested as e:
+                return RunResult("completed", k, t, reason=str(e))
             except Exception as e:  # noqa: BLE001 - any slave failure ends the run as 'failed'
                 err = e if isinstance(e, SlaveError) else SlaveError(slaves[who].name, t, _text(e))
                 return RunResult("failed", k, t, error=err)
@@ -303,6 +331,8 @@ class Master:
                 reason = f(k1, t1, outs)
                 if reason:
                     return RunResult("crashed", k1, t1, reason=reason)
+            if stop is not None:
+                return RunResult("completed", k1, t1, reason=str(stop))
         return RunResult("completed", n_steps, (t0_ns + n_steps * ns) / 1e9)
 
 
