@@ -35,14 +35,27 @@ Keys (``base`` required):
 
 Factors: :mod:`.synthesis`. Every problem is an :class:`InputFileError` naming the spec file,
 the field, the value and what is allowed.
+
+Size before expansion: :func:`load_spec` counts a spec's cases from its blocks (grid points x
+samples) before it generates any, and refuses a spec of more than ``max_cases`` (default
+:data:`MAX_CASES`) with its count. The cases (:class:`Cases`) are generated on demand, one at a
+time, from their index: iterating over them, or taking ``cases[i]``, holds no list of cases,
+and a ``linspace`` holds no list of its values. :func:`load_spec` checks every grid value (the
+first case that uses it) and the first case as a scenario; a case is checked in full when it is
+generated (a random draw out of range is reported then, naming the case; a campaign generates
+every case before it runs any).
 """
 from __future__ import annotations
 
+import bisect
+import hashlib
 import itertools
+import json
+import math
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 
@@ -50,7 +63,7 @@ from ..errors import InputFileError
 from .synthesis import (FAULT_FACTORS, GUST_FACTORS, SPECIAL_FACTORS, Case, CaseBuilder, draw,
                         finite)
 
-__all__ = ["Spec", "load_spec"]
+__all__ = ["Spec", "Cases", "Linspace", "load_spec", "MAX_CASES"]
 
 _TOP_KEYS = ("description", "base", "seed", "end", "grid", "random", "fixed", "blocks")
 _BLOCK_KEYS = ("name", "grid", "random", "fixed")
@@ -58,22 +71,156 @@ _RANDOM_KEYS = ("n", "paired", "factors")
 _DISTS = {"uniform": 2, "normal": 2, "integers": 2, "choice": None}
 _SPECIAL = SPECIAL_FACTORS
 
+#: the most cases a spec may have unless the caller allows more (``load_spec(max_cases=...)``,
+#: ``quadfdi sweep --max-cases N``): a campaign's table and its progress records are held in
+#: memory at the end (about 3.5 kB a case), and its case files take about 1.5 kB each
+MAX_CASES = 100_000
+
 
 @dataclass(frozen=True)
 class Spec:
-    """A checked sweep spec and its cases, in index order."""
+    """A checked sweep spec: its cases (generated on demand, in index order), the factor
+    columns (fault.*, gust.*, then parameters) and ``digest``, which names what the cases are
+    made of (the spec's content but its description, and the base scenario's content)."""
 
     file: Path
     description: str
     base: Path
     seed: int
-    cases: tuple[Case, ...]
-    factor_names: tuple[str, ...]  # the factor columns: fault.*, gust.*, then parameters
+    cases: "Cases"
+    factor_names: tuple[str, ...]
+    digest: str
 
 
-def load_spec(path: str | Path) -> Spec:
-    """Read and check a sweep spec and generate its cases; every problem is an
-    :class:`InputFileError` naming the spec file, the field, the value and what is allowed."""
+class Linspace(Sequence):
+    """``{"linspace": [first, last, count]}`` without its values in memory: ``self[i]`` is
+    ``numpy.linspace(first, last, count)[i]`` (the same float, computed the same way) rounded
+    to 12 decimals."""
+
+    def __init__(self, first: float, last: float, count: int):
+        self.first, self.last, self.count = float(first), float(last), int(count)
+
+    def __len__(self) -> int:
+        return self.count
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[j] for j in range(*i.indices(self.count))]
+        if i < 0:
+            i += self.count
+        if not 0 <= i < self.count:
+            raise IndexError(i)
+        div = self.count - 1
+        delta = self.last - self.first
+        if div > 0 and i == div:
+            y = self.last
+        elif div > 0:
+            step = delta / div
+            y = (i / div * delta if step == 0 else i * step) + self.first
+        else:
+            y = i * delta + self.first
+        return float(round(np.float64(y), 12))  # numpy's rounding, as the list had
+
+    def __repr__(self) -> str:
+        return f"Linspace({self.first!r}, {self.last!r}, {self.count})"
+
+
+@dataclass(frozen=True)
+class _Block:
+    name: str
+    where: str  # field prefix: "" or "blocks[i]."
+    grid: dict[str, Sequence]
+    rnd: dict
+    fixed: dict
+    start: int  # index of its first case
+    count: int
+
+    @property
+    def sizes(self) -> list[int]:
+        return [len(v) for v in self.grid.values()]
+
+
+class Cases(Sequence):
+    """A spec's cases in index order, each generated when asked for (:class:`.synthesis.Case`,
+    id ``c0000``...); generating one that is not allowed raises the :class:`InputFileError`
+    that names it."""
+
+    def __init__(self, file: Path, seed: int, blocks: list[_Block], builder: CaseBuilder,
+                 base_data: dict):
+        self._file, self._seed, self._blocks = file, seed, blocks
+        self._builder, self._base_data = builder, base_data
+        self._count = blocks[-1].start + blocks[-1].count
+        self._starts = [b.start for b in blocks]
+        self.width = max(4, len(str(self._count - 1)))
+
+    def __len__(self) -> int:
+        return self._count
+
+    def id(self, index: int) -> str:
+        """The id of case ``index`` (without generating it)."""
+        return f"c{index:0{self.width}d}"
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[j] for j in range(*i.indices(self._count))]
+        if i < 0:
+            i += self._count
+        if not 0 <= i < self._count:
+            raise IndexError(i)
+        b_index = bisect.bisect_right(self._starts, i) - 1
+        block = self._blocks[b_index]
+        point_index, sample = divmod(i - block.start, block.rnd["n"])
+        point = []
+        for values, size in zip(reversed(list(block.grid.values())), reversed(block.sizes)):
+            point_index, k = divmod(point_index, size)  # the last factor varies fastest
+            point.append(values[k])
+        return self._case(i, b_index, block, tuple(reversed(point)), sample)
+
+    def __iter__(self) -> Iterator[Case]:
+        for b_index, block in enumerate(self._blocks):
+            index = block.start
+            points = itertools.product(*block.grid.values()) if block.grid else [()]
+            for point in points:
+                for sample in range(block.rnd["n"]):
+                    yield self._case(index, b_index, block, point, sample)
+                    index += 1
+
+    def _case(self, index: int, b_index: int, block: _Block, point: tuple, sample: int) -> Case:
+        grid, rnd, fixed, seed = block.grid, block.rnd, block.fixed, self._seed
+        values: dict[str, Any] = dict(zip(grid, point))
+        if rnd["factors"]:
+            key = [seed, b_index, sample, 2] if rnd["paired"] else [seed, index, 1]
+            rng = np.random.default_rng(np.random.SeedSequence(key))
+            for fname, (dist, args) in rnd["factors"].items():
+                values[fname] = draw(rng, dist, args)
+        values.update(fixed)
+        ordered = {n: values[n] for n in itertools.chain(grid, rnd["factors"], fixed)}
+        case = self._builder.case(index, block.name, seed, ordered, self._base_data,
+                                  block.where, grid, rnd, fixed)
+        return replace(case, id=self.id(index))
+
+    def first_uses(self) -> Iterator[int]:
+        """The index of the first case that uses each distinct grid value (of a linspace: its
+        first and last), block by block."""
+        for block in self._blocks:
+            n = block.rnd["n"]
+            sizes = block.sizes
+            for k, values in enumerate(block.grid.values()):
+                stride = math.prod(sizes[k + 1:])
+                picks = (0, len(values) - 1) if isinstance(values, Linspace) else \
+                    range(len(values))
+                seen = set()
+                for v_index in picks:
+                    v = values[v_index]
+                    if v not in seen:
+                        seen.add(v)
+                        yield block.start + v_index * stride * n
+
+
+def load_spec(path: str | Path, max_cases: int = MAX_CASES) -> Spec:
+    """Read and check a sweep spec and size it: every problem is an :class:`InputFileError`
+    naming the spec file, the field, the value and what is allowed, and so is a spec of more
+    than ``max_cases`` cases (its count is in the message)."""
     from ..scenario import load_scenario, read_mapping
 
     file = Path(path)
@@ -111,11 +258,23 @@ def load_spec(path: str | Path) -> Spec:
         raise InputFileError(file, "end", end, f"a multiple of the base's stepSize = {step:g} s")
     end = float(end)
 
-    blocks = _blocks(file, data)
+    raw_blocks = _blocks(file, data)
+    blocks: list[_Block] = []
+    start = 0
+    for bname, where, grid, rnd, fixed in raw_blocks:
+        count = math.prod(len(v) for v in grid.values()) * rnd["n"]
+        blocks.append(_Block(bname, where, grid, rnd, fixed, start, count))
+        start += count
+    if start > max_cases:
+        raise InputFileError(file, "(cases)", start, f"at most {max_cases} cases ("
+                             + "; ".join(_size_text(b) for b in blocks) + "); allow more with "
+                             "--max-cases N (max_cases)")
+
     checker = CaseBuilder(file, base_scenario, end, step)
-    cases: list[Case] = []
     names: list[str] = list(FAULT_FACTORS)
-    for b_index, (bname, where, grid, rnd, fixed) in enumerate(blocks):
+    any_gust = False
+    for b in blocks:
+        grid, rnd, fixed, where = b.grid, b.rnd, b.fixed, b.where
         for fname, fwhere in itertools.chain(((n, f"{where}grid") for n in grid),
                                              ((n, f"{where}random.factors")
                                               for n in rnd["factors"]),
@@ -134,33 +293,35 @@ def load_spec(path: str | Path) -> Spec:
             raise InputFileError(file, where.rstrip('.') or '(top level)', ", ".join(
                 sorted(given & set(GUST_FACTORS))), f"gust.time and gust.duration with any "
                 f"gust factor (missing {missing})")
-        if given & set(GUST_FACTORS):
-            names.extend(n for n in GUST_FACTORS if n not in names)
-        points = list(itertools.product(*grid.values())) if grid else [()]
-        for point in points:
-            for j in range(rnd["n"]):
-                index = len(cases)
-                values: dict[str, Any] = dict(zip(grid, point))
-                if rnd["factors"]:
-                    key = [seed, b_index, j, 2] if rnd["paired"] else [seed, index, 1]
-                    rng = np.random.default_rng(np.random.SeedSequence(key))
-                    for fname, (dist, args) in rnd["factors"].items():
-                        values[fname] = draw(rng, dist, args)
-                values.update(fixed)
-                ordered = {n: values[n] for n in itertools.chain(grid, rnd["factors"], fixed)}
-                cases.append(checker.case(index, bname, seed, ordered, base_data, where, grid,
-                                          rnd, fixed))
-    if not cases:
+        any_gust = any_gust or bool(given & set(GUST_FACTORS))
+    if start < 1:
         raise InputFileError(file, "grid", data.get("grid"), "at least one case")
-    width = max(4, len(str(len(cases) - 1)))
-    cases = [Case(f"c{c.index:0{width}d}", c.index, c.block, c.seed, c.factors, c.scenario)
-             for c in cases]
+    cases = Cases(file, seed, blocks, checker, base_data)
+    for index in cases.first_uses():
+        cases[index]  # raises for a grid value that is not allowed
     _check_first(file, cases[0])
-    used = {n for c in cases for n in c.factors}
-    present = [*FAULT_FACTORS, *(n for n in GUST_FACTORS if n in used),
-               *(n for n in names if n not in _SPECIAL and n in used)]
-    return Spec(file=file, description=description, base=base, seed=seed, cases=tuple(cases),
-                factor_names=tuple(present))
+    present = [*FAULT_FACTORS, *(GUST_FACTORS if any_gust else ()),
+               *(n for n in names if n not in _SPECIAL)]
+    return Spec(file=file, description=description, base=base, seed=seed, cases=cases,
+                factor_names=tuple(present), digest=_digest(data, base_data))
+
+
+def _size_text(b: _Block) -> str:
+    """``grid 4 x 1000 x 2500 x 2 samples`` (with the block's name when it has one)."""
+    grid = " x ".join(str(n) for n in b.sizes) or "1 point"
+    n = b.rnd["n"]
+    name = f"{b.name}: " if b.where else ""
+    return f"{name}grid {grid} x {n} sample{'s' if n > 1 else ''}"
+
+
+def _digest(data: dict, base_data: dict) -> str:
+    """What a spec's cases are made of: its content and its base scenario's content (but
+    their descriptions, which no case holds, and the base's path), canonical JSON, SHA-256."""
+    spec = {k: v for k, v in data.items() if k not in ("description", "base")}
+    base = {k: v for k, v in base_data.items() if k != "description"}
+    text = json.dumps({"spec": spec, "base": base}, sort_keys=True, allow_nan=False,
+                      separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def _blocks(file: Path, data: dict) -> list[tuple[str, str, dict, dict, dict]]:
@@ -224,7 +385,7 @@ def _disjoint(file: Path, where: str, grid: dict, rnd: dict, fixed: dict) -> Non
                                  "a factor that is not also in grid or random")
 
 
-def _grid(file: Path, raw: Any, where: str) -> dict[str, list]:
+def _grid(file: Path, raw: Any, where: str) -> dict[str, Sequence]:
     if not isinstance(raw, dict):
         raise InputFileError(file, where, raw, '{"factor": [values] or {"linspace": [a, b, n]}}')
     out = {}
@@ -240,13 +401,15 @@ def _grid(file: Path, raw: Any, where: str) -> dict[str, list]:
                     and args[2] >= 1):
                 raise InputFileError(file, f"{w}.linspace", args,
                                      "[first, last, count] with finite numbers and count >= 1")
-            values = [float(round(v, 12)) for v in np.linspace(args[0], args[1], args[2])]
-        if not isinstance(values, list) or not values:
+            values = Linspace(*args)
+        elif not isinstance(values, list) or not values:
             raise InputFileError(file, w, values, "a non-empty list of numbers")
-        for i, v in enumerate(values):
-            if not finite(v):
-                raise InputFileError(file, f"{w}[{i}]", v, "a finite number")
-        out[str(name)] = list(values)
+        else:
+            for i, v in enumerate(values):
+                if not finite(v):
+                    raise InputFileError(file, f"{w}[{i}]", v, "a finite number")
+            values = list(values)
+        out[str(name)] = values
     return out
 
 

@@ -172,6 +172,8 @@ class CaseBuilder:
                 continue
             self._check_params(model, given, lambda pname, allowed: bad(f"{model}.{pname}",
                                                                          allowed))
+            if len(self._ok) >= 4096:  # a bounded cache: cases are generated one at a time
+                self._ok.clear()
             self._ok.add(key)
         scenario = _case_scenario(base_data, self.base.file, end, case_seed(seed, index),
                                   fault, gust, params, "fault.rotor" in values,
