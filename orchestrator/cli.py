@@ -16,8 +16,11 @@ keyword arguments) and sets ``command``, the function that runs it and returns t
 Exit codes: 0 the run completed (or every file checked out); 1 the run failed (a component raised
 an error) or an FMU build failed; 2 a bad command line, scenario, spec or system file (one line
 on stderr naming the file, the field, the value and what is allowed), or an engine that is not
-available; 3 the run ended early because the vehicle was lost (tilt past 90 deg, below ground,
-non-finite state).
+available, or an output folder that cannot be used (a filesystem error: read-only, full, not a
+folder; held by another run; another spec's campaign); 3 the run ended early because the vehicle
+was lost (tilt past 90 deg, below ground, non-finite state); 4 (``sweep``) the campaign is
+incomplete: cases pending that the infrastructure did not finish (a lost Dask scheduler, a worker
+that kept dying), the finished ones kept: the same command runs the rest; 130 interrupted.
 """
 from __future__ import annotations
 

@@ -11,7 +11,8 @@ from ..components.errors import (InputError, LifecycleError, ParameterError, Qua
                                  StateError, StepError, one_line)
 
 __all__ = ["QuadfdiError", "ParameterError", "InputError", "StepError", "StateError",
-           "LifecycleError", "InputFileError", "SlaveError", "NotAvailableError"]
+           "LifecycleError", "InputFileError", "SlaveError", "NotAvailableError",
+           "OutputFolderError", "FolderInUseError"]
 
 
 class InputFileError(QuadfdiError, ValueError):
@@ -50,3 +51,28 @@ class SlaveError(QuadfdiError, RuntimeError):
 class NotAvailableError(QuadfdiError, NotImplementedError):
     """A feature that exists in the interface but is not available here (e.g. an engine, or an
     optional package that is not installed)."""
+
+
+class OutputFolderError(QuadfdiError, RuntimeError):
+    """An output folder that cannot be used: a filesystem error on it (read-only, full, a file
+    where a folder should be, no permission), a folder of another campaign, or one held by
+    another run (:class:`FolderInUseError`). ``folder`` is the path, ``reason`` why, and
+    ``errno`` the OS error number when an OS error was the cause. One line; exit code 2.
+    """
+
+    exit_code = 2
+
+    def __init__(self, folder: Any, reason: str, errno: int | None = None):
+        self.folder = str(folder)
+        self.reason = reason
+        self.errno = errno
+        super().__init__(one_line(f"{self.folder}: {reason}"))
+
+
+class FolderInUseError(OutputFolderError):
+    """An output folder locked by another run; ``holder`` is what that run wrote into the lock
+    (``pid``, ``host``, ``started``, ``command``; empty when it had not written it yet)."""
+
+    def __init__(self, folder: Any, reason: str, holder: dict):
+        self.holder = holder
+        super().__init__(folder, reason)

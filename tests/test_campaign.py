@@ -1,7 +1,7 @@
-"""Campaigns (``quadfdi sweep``): the spec's checks, case generation, the results table, and that
-nothing is lost: 1 vs 2 workers give the same table, a worker that dies has its case rerun, a
-failing case becomes a row, an interrupted campaign resumes, a Dask cluster gives the same
-table as the local pool."""
+"""Campaigns (``quadfdi sweep``): the spec's checks, its size before any case is generated, case
+generation on demand, the results table, and that 1 vs 2 workers give the same table, a worker
+that dies has its case rerun, a failing case becomes a row, a Dask cluster gives the same table
+as the local pool. The faults a campaign must survive: ``test_campaign_faults.py``."""
 from __future__ import annotations
 
 import functools
@@ -11,7 +11,6 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -139,6 +138,96 @@ def test_bad_specs_name_the_field(tmp_path, change, field, allowed):
     assert allowed in e.value.allowed, str(e.value)
 
 
+def test_a_spec_is_sized_before_it_is_expanded(tmp_path, capsys):
+    """A grid of 10^7 cases is refused with its count before any case exists; allowed, its
+    cases are generated on demand: memory does not grow with the grid."""
+    import tracemalloc
+
+    path = _spec(tmp_path, "big.json", blocks=None, grid={
+        "fault.rotor": [1, 2, 3, 4], "fault.time": {"linspace": [0.5, 2.0, 1000]},
+        "fault.loe": {"linspace": [0.01, 1.0, 2500]}})
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"quadfdi sweep: error: {path}: (cases) = 10000000 is not allowed: at most "
+                   "100000 cases (grid 4 x 1000 x 2500 x 1 sample); allow more with --max-cases "
+                   "N (max_cases)"]
+    assert not out.exists()
+    tracemalloc.start()
+    try:
+        spec = load_spec(path, max_cases=10**7)
+        last, some = spec.cases[-1], spec.cases[5_000_123]
+        it = iter(spec.cases)
+        first = [next(it) for _ in range(3)]
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 20e6  # a list of the cases would take gigabytes
+    assert len(spec.cases) == 10**7 and last.id == "c9999999"
+    assert last.factors == {"fault.rotor": 4, "fault.time": 2.0, "fault.loe": 1.0}
+    # index 5 000 123 = rotor 3 (x 2 500 000), onset 0 (x 2500), loss 123
+    import numpy as np
+
+    assert some.factors == {"fault.rotor": 3, "fault.time": 0.5,
+                            "fault.loe": float(round(np.linspace(0.01, 1.0, 2500)[123], 12))}
+    assert [c.id for c in first] == ["c0000000", "c0000001", "c0000002"]
+    assert first[1] == spec.cases[1]
+
+
+def test_max_cases_counts_every_block(tmp_path, capsys):
+    with pytest.raises(InputFileError) as e:
+        load_spec(_spec(tmp_path), max_cases=5)
+    assert e.value.field == "(cases)" and e.value.value == 6
+    assert e.value.allowed.startswith("at most 5 cases (faults: grid 2 x 2 x 1 sample; gusts: "
+                                      "grid 1 point x 2 samples)")
+    assert main(["sweep", str(_spec(tmp_path)), "--out", str(tmp_path / "o"), "--quiet",
+                 "--max-cases", "5"]) == 2
+    assert "(cases) = 6 is not allowed: at most 5 cases" in capsys.readouterr().err
+
+
+def test_cases_on_demand_equal_the_cases_in_order(tmp_path):
+    spec = load_spec(_spec(tmp_path))
+    in_order = list(spec.cases)
+    assert [spec.cases[i] for i in range(len(spec.cases))] == in_order == spec.cases[:]
+    assert spec.cases[-1] == in_order[-1] and spec.cases.id(4) == "c0004"
+
+
+def test_linspace_values_are_numpys():
+    import numpy as np
+
+    from quadfdi.orchestrator.campaign.spec import Linspace
+
+    for args in ((0.1, 1.0, 10), (0.0, 1.0, 1), (2.5, 11.5, 4), (-3.7, 42.1, 997), (1, 1, 5),
+                 (1.0, 0.0, 3)):
+        assert list(Linspace(*args)) == [float(round(v, 12)) for v in np.linspace(*args)], args
+
+
+def test_the_spec_digest_names_what_the_cases_are_made_of(tmp_path):
+    digest = load_spec(_spec(tmp_path)).digest
+    assert load_spec(_spec(tmp_path, "b.json", description="other words")).digest == digest
+    assert load_spec(_spec(tmp_path, "c.json", seed=12)).digest != digest
+    base = tmp_path / "base.json"
+    # the same content elsewhere, described in other words: the same cases
+    base.write_text(NOMINAL.read_text().replace('"Square course, no fault"', '"words"'))
+    assert load_spec(_spec(tmp_path, "d.json", base=str(base))).digest == digest
+    base.write_text(NOMINAL.read_text().replace('"end": 20.0', '"end": 30.0'))
+    assert load_spec(_spec(tmp_path, "e.json", base=str(base))).digest != digest
+
+
+def test_a_record_of_an_unfinished_case_is_not_a_finished_case(tmp_path):
+    """Rows an earlier version wrote for cases its infrastructure did not finish (a lost
+    scheduler, a worker that kept dying) are not finished cases: they run again."""
+    log = tmp_path / "progress.jsonl"
+    rows = [("c0000", "failed", "dask: FutureCancelledError: x cancelled for reason: "
+             "scheduler-connection-lost."),
+            ("c0001", "failed", "the worker process died running this case (3 attempts)"),
+            ("c0002", "failed", "the worker pool kept breaking"),
+            ("c0003", "failed", "RuntimeError: boom"), ("c0004", "crashed", "vehicle lost")]
+    log.write_text("".join(json.dumps({"case": c, "row": {"status": st, "error": e}}) + "\n"
+                           for c, st, e in rows) + '{"case": "c0005", "ro')
+    assert sorted(read_progress(log)) == ["c0003", "c0004"]
+
+
 def test_cli_bad_spec_exits_2_with_one_line(tmp_path, capsys):
     path = tmp_path / "bad.yaml"
     path.write_text("base: x.json\nseed: oops\n")
@@ -257,9 +346,14 @@ def test_one_and_two_workers_give_the_same_table(local_runs):
 @pytest.mark.slow
 def test_same_spec_in_a_finished_folder_reruns_nothing(local_runs):
     spec, one, _ = local_runs
+    # a folder written before campaign.json recorded its spec's digest is taken as it is
+    info = json.loads((one.out / "campaign.json").read_text())
+    digest = info.pop("spec_digest")
+    (one.out / "campaign.json").write_text(json.dumps(info))
     again = run_campaign(spec, one.out, workers=1, quiet=True, report=False)
-    assert again.ran == 0 and again.skipped == 6
+    assert again.ran == 0 and again.skipped == 6 and again.pending == 0
     assert again.rows == one.rows  # wall times too: the rows are the recorded ones
+    assert json.loads((one.out / "campaign.json").read_text())["spec_digest"] == digest
 
 
 def die_once(target: str, flag: str, task: dict) -> None:
@@ -272,10 +366,6 @@ def die_once(target: str, flag: str, task: dict) -> None:
 def fail_case(target: str, task: dict) -> None:
     if task["case"] == target:
         raise RuntimeError("boom in a test hook")
-
-
-def record_run(folder: str, task: dict) -> None:
-    Path(folder, task["case"]).write_text(str(os.getpid()))
 
 
 def _chain(task, fns=()):
@@ -305,40 +395,6 @@ def test_dying_worker_and_failing_case(tmp_path, local_runs):
     # the CLI's exit code for a campaign with a failed case is 1 (rerun: nothing runs again)
     assert main(["sweep", str(_spec(tmp_path)), "--out", str(tmp_path / "out"),
                  "--quiet", "--workers", "1"]) == 1
-
-
-@pytest.mark.slow
-def test_interrupted_campaign_resumes(tmp_path, local_runs):
-    _, one, _ = local_runs
-    spec = _spec(tmp_path)
-    out = tmp_path / "out"
-    progress = out / "progress.jsonl"
-    proc = subprocess.Popen([sys.executable, "-m", "quadfdi.orchestrator.cli", "sweep", str(spec),
-                             "--out", str(out), "--workers", "1", "--quiet"],
-                            start_new_session=True, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
-    try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and proc.poll() is None:
-            if progress.is_file() and len(progress.read_text().splitlines()) >= 2:
-                break
-            time.sleep(0.02)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)  # the CLI and its pool worker
-        proc.wait(timeout=30)
-    first = read_progress(progress)
-    assert 2 <= len(first) < 6, "the campaign should have been stopped part way"
-    ran = tmp_path / "ran"
-    ran.mkdir()
-    res = run_campaign(spec, out, workers=1, quiet=True,
-                       case_hook=functools.partial(record_run, str(ran)))
-    rerun = {p.name for p in ran.iterdir()}
-    assert rerun == {f"c{i:04d}" for i in range(6)} - set(first)  # finished ones not rerun
-    assert res.ran == len(rerun) and res.skipped == len(first)
-    lines = [json.loads(x) for x in progress.read_text().splitlines() if x.strip()]
-    assert sorted(x["case"] for x in lines) == [f"c{i:04d}" for i in range(6)]  # each once
-    assert _table(res.rows) == _table(one.rows)
 
 
 # ------------------------------------------------------------------------------------- Dask

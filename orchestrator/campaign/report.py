@@ -20,8 +20,8 @@ and ``summary.txt``, the text :func:`format_summary` returns. A plot without dat
 
 Faulty flight: fault.rotor > 0, fault.loe > 0, and the flight lasted to the fault time (one
 lost before it counts as lost without a fault). Statistics leave out the cases
-whose run failed (a software error) and count them apart; a crash (vehicle lost) is an outcome
-and stays in.
+whose run failed (a software error) and those pending (not finished yet by the infrastructure),
+and count them apart; a crash (vehicle lost) is an outcome and stays in.
 """
 from __future__ import annotations
 
@@ -31,7 +31,12 @@ from typing import Any, Iterable, Sequence
 
 from ..text import fmt
 
-__all__ = ["write_report", "format_summary", "severity_groups", "tradeoff", "faulty"]
+__all__ = ["write_report", "format_summary", "severity_groups", "tradeoff", "faulty",
+           "REPORT_FILES"]
+
+#: every file :func:`write_report` may write into the campaign folder
+REPORT_FILES = ("detection_delay.png", "detection_rate.png", "false_alarms.png",
+                "tracking_after_fault.png", "threshold_tradeoff.png", "summary.txt")
 
 
 def faulty(row: dict) -> bool:
@@ -136,11 +141,23 @@ def format_summary(rows: Sequence[dict], title: str = "", out: Path | None = Non
     lines.append(head)
     if out is not None:
         lines.append(f"folder: {out}")
-    failed = [r for r in rows if r.get("status") not in ("completed", "crashed")]
+    failed = [r for r in rows if r.get("status") not in ("completed", "crashed", "pending")]
     for r in failed[:3]:
         lines.append(f"  failed {r['case']}: {r.get('error')}")
     if len(failed) > 3:
         lines.append(f"  ... and {len(failed) - 3} more failed (see results.csv)")
+    pending = [r for r in rows if r.get("status") == "pending"]
+    if pending:
+        lines.append(f"pending {len(pending)} (not finished by the infrastructure; run the same "
+                     "command again to run them):")
+        why: dict[str, list[str]] = {}
+        for r in pending:
+            why.setdefault(str(r.get("error")), []).append(r["case"])
+        for text, ids in list(why.items())[:3]:
+            more = f", ... ({len(ids)} cases)" if len(ids) > 3 else ""
+            lines.append(f"  {', '.join(ids[:3])}{more}: {text}")
+        if len(why) > 3:
+            lines.append(f"  ... and {len(why) - 3} more reasons (see results.csv)")
     good = _ran(rows)
     fl = [r for r in good if faulty(r)]
     if fl:
