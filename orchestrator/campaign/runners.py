@@ -193,7 +193,8 @@ def run_dask(tasks: Iterable[dict], address: str, on_result: Callable[[dict, int
                     why = getattr(e, "reason", None) or f"{type(e).__name__}: {one_line(e)}"
                     outcome.stopped = f"the Dask scheduler at {address} was lost ({why})"
                     break
-                outcome.unfinished[t["case"]] = f"dask: {type(e).__name__}: {one_line(e)}"
+                first = one_line(e).split(". ", 1)[0]  # KilledWorker goes on with advice
+                outcome.unfinished[t["case"]] = f"dask: {type(e).__name__}: {first}"
             else:
                 on_result(res, 1)
             finally:
