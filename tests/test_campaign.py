@@ -17,7 +17,8 @@ import pytest
 
 from quadfdi.orchestrator.campaign import (SUMMARY_COLUMNS, TIMING_COLUMNS, load_spec,
                                            read_progress, read_table, run_campaign, summary_row)
-from quadfdi.orchestrator.campaign.report import format_summary, tradeoff
+from quadfdi.orchestrator.campaign.report import format_summary, tradeoff, write_report
+from quadfdi.orchestrator.campaign.study import rate_interval, study, varied_factors
 from quadfdi.orchestrator.cli import main
 from quadfdi.orchestrator.errors import InputFileError
 
@@ -270,6 +271,64 @@ def test_report_tradeoff_and_summary():
     assert "faulty flights 4: detected 2 (50 %)" in text
     assert "trade-off detector.threshold1 (detection / false alarms / lost before a fault): " \
         "0.3: 50 % / 0 % / 0 %; 0.7: 50 % / 50 % / 25 %" in text
+
+
+def test_rate_interval_is_clopper_pearson():
+    # closed forms: 0 of n -> [0, 1 - (a/2)^(1/n)]; n of n -> [(a/2)^(1/n), 1]
+    lo, hi = rate_interval(0, 10)
+    assert lo == 0.0 and hi == pytest.approx(1 - 0.025 ** 0.1, rel=1e-9)
+    lo, hi = rate_interval(20, 20)
+    assert lo == pytest.approx(0.025 ** (1 / 20), rel=1e-9) and hi == 1.0
+    lo, hi = rate_interval(5, 10)
+    assert lo == pytest.approx(0.187086, abs=1e-6) and hi == pytest.approx(0.812914, abs=1e-6)
+    assert rate_interval(0, 0) is None
+
+
+def _noise_rows():
+    rows = []
+    for block, lat in (("a", 0), ("b", 10)):
+        for scale in (1.0, 4.0):
+            for k in range(4):
+                faulty_case = k < 2
+                noisy = scale > 1 and block == "a"
+                rows.append({
+                    "case": f"{block}{scale}{k}", "block": block, "status": "completed",
+                    "sensors.scale": scale, "sensors.latency": lat,
+                    "detector.measurement_delay": lat + 1,
+                    "fault.rotor": 2 if faulty_case else None,
+                    "fault.time": 5.0 if faulty_case else None,
+                    "fault.loe": 1.0 if faulty_case else 0.0,
+                    "detected": int(faulty_case and not (noisy and k == 1)) if faulty_case
+                    else None,
+                    "isolation_correct": 1 if faulty_case else None,
+                    "detection_delay": (0.030 + 0.01 * k + lat / 1e3) if faulty_case else None,
+                    "false_alarm_time": 0.2 if noisy and k == 3 else 0.0})
+    rows[-1]["status"] = "failed"
+    return rows
+
+
+def test_study_against_a_varied_parameter(tmp_path):
+    rows = _noise_rows()
+    # detector parameters have the threshold trade-off of their own; fault.* and gust.* are the
+    # faults themselves
+    assert varied_factors(rows) == ["sensors.scale", "sensors.latency"]
+    table = study(rows, "sensors.scale")
+    assert [(e["block"], e["value"]) for e in table] == [("a", 1.0), ("a", 4.0), ("b", 1.0),
+                                                         ("b", 4.0)]
+    a4 = table[1]
+    assert (a4["flights"], a4["false_alarms"], a4["fa_flights"]) == (4, 1, 4)
+    assert (a4["faulty"], a4["detected"], a4["right_rotor"]) == (2, 1, 1)
+    assert a4["delay_median"] == pytest.approx(30.0)
+    assert a4["fa_interval"] == rate_interval(1, 4)
+    b4 = table[3]
+    assert b4["flights"] == 3 and b4["skipped"] == 1 and b4["false_alarms"] == 0
+    assert b4["delay_max"] == pytest.approx(50.0) and b4["delay_p90"] == pytest.approx(49.0)
+    text = format_summary(rows, "t")
+    assert "against sensors.scale:" in text and "against sensors.latency:" in text
+    assert "(1 failed or pending)" in text
+    files, _ = write_report(rows, tmp_path, title="t")
+    assert tmp_path / "factor_sensors_scale.png" in files
+    assert (tmp_path / "factor_sensors_latency.png").stat().st_size > 10_000
 
 
 def test_progress_bar_only_on_a_terminal():

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Iterator
 
 from ..errors import FolderInUseError, OutputFolderError
-from .report import REPORT_FILES
+from .report import REPORT_FILES, REPORT_GLOBS
 
 __all__ = ["CampaignFolder", "folder_errors", "os_error_text", "LOCK_FILE", "INFO_FILE",
            "PROGRESS_FILE", "TABLE_FILES"]
@@ -159,6 +159,10 @@ class CampaignFolder:
         for name in (INFO_FILE, PROGRESS_FILE, *TABLE_FILES, *REPORT_FILES):
             with contextlib.suppress(FileNotFoundError):
                 (self.path / name).unlink()
+        for pattern in REPORT_GLOBS:
+            for p in self.path.glob(pattern):
+                with contextlib.suppress(FileNotFoundError):
+                    p.unlink()
 
     def _write_info(self) -> None:
         """campaign.json, replaced whole (never left half written)."""

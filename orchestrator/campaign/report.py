@@ -15,6 +15,9 @@ them) and writes into the campaign folder (matplotlib, Agg backend):
   false-alarm rate (share of flights with any false alarm) and against the share of flights
   lost before any fault (a false isolation switches the controller to its fault mode), one
   point per value;
+* ``factor_<name>.png`` for every other component parameter the spec varies (sensor noise scale,
+  latency, mass, ...): false-alarm and detection rates with their 95 % intervals and the
+  detection delay against it, one line per block (:mod:`.study`);
 
 and ``summary.txt``, the text :func:`format_summary` returns. A plot without data is skipped.
 
@@ -25,27 +28,20 @@ and count them apart; a crash (vehicle lost) is an outcome and stays in.
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 from ..text import fmt
+from .study import faulty, format_study, plot_study, quantile as _q, study, varied_factors
 
 __all__ = ["write_report", "format_summary", "severity_groups", "tradeoff", "faulty",
-           "REPORT_FILES"]
+           "REPORT_FILES", "REPORT_GLOBS"]
 
 #: every file :func:`write_report` may write into the campaign folder
 REPORT_FILES = ("detection_delay.png", "detection_rate.png", "false_alarms.png",
                 "tracking_after_fault.png", "threshold_tradeoff.png", "summary.txt")
-
-
-def faulty(row: dict) -> bool:
-    """The flight had a fault: fault.rotor > 0, fault.loe > 0, and it lasted to the onset."""
-    r, t, a = row.get("fault.rotor"), row.get("fault.time"), row.get("fault.loe")
-    if not (bool(r) and t is not None and a is not None and a > 0):
-        return False
-    stop = row.get("stop_time")
-    return stop is None or stop >= t
+#: and the files named after the factors it studies
+REPORT_GLOBS = ("factor_*.png",)
 
 
 def _has_gust(row: dict) -> bool:
@@ -111,16 +107,6 @@ def _threshold_factors(rows: Sequence[dict]) -> list[str]:
 
 def _pct(x: float | None) -> str:
     return "-" if x is None else f"{100 * x:.0f} %"
-
-
-def _q(values: Sequence[float], q: float) -> float | None:
-    if not values:
-        return None
-    v = sorted(values)
-    pos = q * (len(v) - 1)
-    lo = math.floor(pos)
-    hi = min(lo + 1, len(v) - 1)
-    return v[lo] + (v[hi] - v[lo]) * (pos - lo)
 
 
 def format_summary(rows: Sequence[dict], title: str = "", out: Path | None = None,
@@ -220,6 +206,8 @@ def format_summary(rows: Sequence[dict], title: str = "", out: Path | None = Non
         lines.append(f"trade-off {name} (detection / false alarms / lost before a fault): "
                      + "; ".join(f"{v:g}: {_pct(d)} / {_pct(f)} / {_pct(lo)}"
                                  for v, d, f, lo, _ in tradeoff(good, name)))
+    for name in varied_factors(good):
+        lines.append(format_study(study(rows, name), name))
     return "\n".join(lines)
 
 
@@ -348,6 +336,9 @@ def write_report(rows: Sequence[dict], out: str | Path, *, spec=None, result=Non
             ax.legend(fontsize=8)
         fig.suptitle(f"{title}: threshold trade-off")
         save(fig, "threshold_tradeoff.png")
+
+    for name in varied_factors(good):
+        files.append(plot_study(study(rows, name), name, out, title))
 
     text = format_summary(rows, title, out,
                           ran=getattr(result, "ran", None),
