@@ -185,7 +185,7 @@ def _in_use(holder: dict) -> str:
         return (f"is in use by another campaign run (which has not written its name into "
                 f"{LOCK_FILE} yet): wait for it to end, or use another --out")
     command = str(holder.get("command", "?"))
-    command = command if len(command) <= 160 else command[:157] + "..."
+    command = command if len(command) <= 1000 else command[:997] + "..."
     return (f"is in use by another campaign run: pid {holder['pid']} on {holder.get('host', '?')}"
             f", started {holder.get('started', '?')} ({command}); wait for it to end (or stop "
             f"it), or use another --out")
