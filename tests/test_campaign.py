@@ -309,9 +309,10 @@ def _noise_rows():
 
 def test_study_against_a_varied_parameter(tmp_path):
     rows = _noise_rows()
-    # detector parameters have the threshold trade-off of their own; fault.* and gust.* are the
-    # faults themselves
-    assert varied_factors(rows) == ["sensors.scale", "sensors.latency"]
+    # detector parameters have the threshold trade-off of their own, fault.* and gust.* are the
+    # faults themselves, and a value each block fixes (the latency) is the block's condition
+    assert varied_factors(rows) == ["sensors.scale"]
+    assert varied_factors(rows, prefix="detector.") == []
     table = study(rows, "sensors.scale")
     assert [(e["block"], e["value"]) for e in table] == [("a", 1.0), ("a", 4.0), ("b", 1.0),
                                                          ("b", 4.0)]
@@ -324,11 +325,12 @@ def test_study_against_a_varied_parameter(tmp_path):
     assert b4["flights"] == 3 and b4["skipped"] == 1 and b4["false_alarms"] == 0
     assert b4["delay_max"] == pytest.approx(50.0) and b4["delay_p90"] == pytest.approx(49.0)
     text = format_summary(rows, "t")
-    assert "against sensors.scale:" in text and "against sensors.latency:" in text
-    assert "(1 failed or pending)" in text
+    assert "against sensors.scale:" in text and "against sensors.latency:" not in text
+    assert "(1 failed or pending)" in text and "trade-off" not in text
     files, _ = write_report(rows, tmp_path, title="t")
     assert tmp_path / "factor_sensors_scale.png" in files
-    assert (tmp_path / "factor_sensors_latency.png").stat().st_size > 10_000
+    assert (tmp_path / "factor_sensors_scale.png").stat().st_size > 10_000
+    assert not (tmp_path / "factor_sensors_latency.png").exists()
 
 
 def test_progress_bar_only_on_a_terminal():

@@ -99,10 +99,7 @@ def tradeoff(rows: Sequence[dict], factor: str
 
 
 def _threshold_factors(rows: Sequence[dict]) -> list[str]:
-    if not rows:
-        return []
-    names = [k for k in rows[0] if k.startswith("detector.")]
-    return [n for n in names if len({r.get(n) for r in rows if r.get(n) is not None}) > 1]
+    return varied_factors(rows, prefix="detector.")
 
 
 def _pct(x: float | None) -> str:

@@ -38,12 +38,21 @@ def rate_interval(k: int, n: int, level: float = 0.95) -> tuple[float, float] | 
     return lo, hi
 
 
-def varied_factors(rows: Sequence[dict], exclude: tuple[str, ...] = ("detector.",)) -> list[str]:
-    """The component-parameter factors that take more than one value across ``rows``."""
+def varied_factors(rows: Sequence[dict], prefix: str | None = None,
+                   exclude: tuple[str, ...] = ("detector.",)) -> list[str]:
+    """The component-parameter factors (those starting with ``prefix`` if given, else all but
+    ``exclude``) that take more than one value within a block: a value a block fixes is the
+    block's condition, which the per-block lines already tell apart."""
     if not rows:
         return []
-    names = [k for k in rows[0] if "." in k and not k.startswith(_SPECIAL_PREFIXES + exclude)]
-    return [n for n in names if len({r.get(n) for r in rows if r.get(n) is not None}) > 1]
+    names = [k for k in rows[0] if "." in k and not k.startswith(_SPECIAL_PREFIXES)
+             and (k.startswith(prefix) if prefix else not k.startswith(exclude))]
+    blocks: dict = {}
+    for r in rows:
+        blocks.setdefault(r.get("block"), []).append(r)
+    return [n for n in names
+            if any(len({r.get(n) for r in grp if r.get(n) is not None}) > 1
+                   for grp in blocks.values())]
 
 
 def faulty(row: dict) -> bool:
