@@ -5,14 +5,17 @@ Pure functions over the inverse mixer matrices, which :func:`inverse_mixers` com
 * :func:`allocate4` -- four rotors; when a rotor would leave [0, f_max] the yaw torque yields
   first, then the thrusts are clipped;
 * :func:`allocate3` -- three rotors for (thrust, roll, pitch) after one is given up, attitude
-  before thrust (see its docstring).
+  before thrust (see its docstring);
+* :func:`allocate2` -- the two rotors of the other diagonal for (thrust, torque about the axis
+  their differential thrust turns the body), attitude before thrust: two-rotor flight, the rotor
+  opposite the lost one off (:func:`pair_axes`).
 """
 from __future__ import annotations
 
 import math
 from fractions import Fraction
 
-__all__ = ["inverse_mixers", "allocate4", "allocate3"]
+__all__ = ["inverse_mixers", "allocate4", "allocate3", "allocate2", "pair_axes"]
 
 
 def inverse_mixers(lw: float, ll: float, mu: float):
@@ -107,3 +110,37 @@ def allocate3(keep, mi, fmax: float, thrust: float, tx: float, ty: float) -> lis
     for row, i in zip(mi, keep):
         f[i] = min(max(row[0] * t_ok + k * (row[1] * tx + row[2] * ty), 0.0), fmax)
     return f
+
+
+def pair_axes(lw: float, ll: float):
+    """For each rotor that may be lost: ``(p1, p2, o, b_x, b_y, arm, arm_o)``: the two rotors of
+    the other diagonal and the one opposite the lost one (indices 0..3), the unit vector b in the
+    body x-y plane about which the pair's differential thrust f_p1 - f_p2 turns the body, the
+    torque per newton of it, N m/N, and the torque per newton of the opposite rotor's thrust
+    about a = (b_y, -b_x) (the axis that makes (a, b, z) right-handed), N m/N.
+
+    A rotor at (x, y) pushing f up (-z) gives the torque (-y f, x f, 0), eq. (4); the two rotors
+    of a diagonal sit at opposite points, so their torques are f_p1 t and -f_p2 t with
+    t = (ROLL_SIGN l_w, PITCH_SIGN l_l) of p1."""
+    from .rigidbody import PITCH_SIGN, ROLL_SIGN
+
+    out = []
+    for lost in range(4):
+        o = (lost + 2) % 4
+        p1, p2 = sorted({0, 1, 2, 3} - {lost, o})
+        tx, ty = ROLL_SIGN[p1] * lw, PITCH_SIGN[p1] * ll
+        arm = math.hypot(tx, ty)
+        bx, by = tx / arm, ty / arm
+        arm_o = by * ROLL_SIGN[o] * lw - bx * PITCH_SIGN[o] * ll
+        out.append((p1, p2, o, bx, by, arm, arm_o))
+    return tuple(out)
+
+
+def allocate2(fmax: float, thrust: float, diff: float):
+    """``(f_p1, f_p2)`` for the collective ``thrust`` and the differential ``diff`` = f_p1 -
+    f_p2, N: the differential first (clipped to [-f_max, f_max]), then the collective moved to
+    the nearest value that keeps both thrusts in [0, f_max]."""
+    d = -fmax if diff < -fmax else (fmax if diff > fmax else diff)
+    ad = abs(d)
+    t = ad if thrust < ad else (2.0 * fmax - ad if thrust > 2.0 * fmax - ad else thrust)
+    return 0.5 * (t + d), 0.5 * (t - d)

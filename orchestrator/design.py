@@ -16,6 +16,7 @@ to the unmodelled acceleration.
 """
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 import warnings
@@ -25,7 +26,7 @@ from ..components import detector as _detector
 from ..components.rigidbody import body_constants
 from .paths import SYSTEM_DIR
 
-__all__ = ["POLES", "DEFAULT_PROFILE", "DESIGN_STEP", "ROTATION", "TRANSLATION", "pole_list",
+__all__ = ["FAULT_WEIGHTS", "FAULT_RATE_GRID", "fault_model", "fault_gains", "POLES", "DEFAULT_PROFILE", "DESIGN_STEP", "ROTATION", "TRANSLATION", "pole_list",
            "linearize_hover", "design_gains", "noise_gains", "gains_text", "write_gains_module",
            "create_command_parser"]
 
@@ -49,6 +50,83 @@ POLES = {
 }
 #: the profile whose gains are the detector's defaults
 DEFAULT_PROFILE = "mocap"
+
+
+#: weights of the two-rotor attitude LQR of the controller's fault mode (``fault_law`` 2): state
+#: (n_a, n_b, omega_a, omega_b, T_b, T_a): the desired thrust axis in body coordinates, the body
+#: rates along the rotor-pair axes a and b, and the torques the rotors give about b (the pair's
+#: differential, behind the motor lag) and about a (the opposite rotor, decaying after it is
+#: switched off); inputs (tau_a, u_b), N m. tau_a is what the rotor opposite the lost one would
+#: give: it is not flown (two-rotor flight), and its weight only keeps the gains bounded where the
+#: gyroscopic coupling that makes the pair alone sufficient passes through zero (docs/design.md).
+FAULT_WEIGHTS = {"axis": 30.0, "rate": 0.003, "torque": 0.0, "pair": 1.0, "opposite": 1.0e4}
+#: the yaw rates r the fault-mode gains are tabulated at, rad/s: dense around hover spin-up,
+#: where the coupling (J_z - J_t) r + h changes sign, out to beyond the steady spin of two-rotor
+#: flight (mu m g / drag_r, about 41 rad/s for the default airframe)
+FAULT_RATE_GRID = tuple(sorted({round(s * 60.0 * math.sinh(2.5 * k / 40) / math.sinh(2.5), 6) + 0.0
+                                for k in range(41) for s in (-1.0, 1.0)}))
+
+
+def fault_model(r: float, h: float, jt: float, jz: float, tau_m: float, tau_o: float):
+    """(A, B) of the rotation about the thrust axis in two-rotor flight, linearized at the
+    desired axis with the yaw rate ``r`` held: n_dot = n x omega (a world-fixed vector seen from
+    the spinning body, n_z = 1); J_t omega_dot = T - c z x omega with the gyroscopic coupling
+    c = (J_z - J_t) r + h of eq. (7) (h: the rotors' spin momentum); the pair's torque T_b
+    follows its command u_b with the motor time constant ``tau_m``, the opposite rotor's T_a
+    decays with ``tau_o``."""
+    import numpy as np
+
+    c = (jz - jt) * r + h
+    a = np.array([[0.0, r, 0.0, -1.0, 0.0, 0.0],
+                  [-r, 0.0, 1.0, 0.0, 0.0, 0.0],
+                  [0.0, 0.0, 0.0, -c / jt, 0.0, 1.0 / jt],
+                  [0.0, 0.0, c / jt, 0.0, 1.0 / jt, 0.0],
+                  [0.0, 0.0, 0.0, 0.0, -1.0 / tau_m, 0.0],
+                  [0.0, 0.0, 0.0, 0.0, 0.0, -1.0 / tau_o]])
+    b = np.array([[0.0, 0.0], [0.0, 0.0], [1.0 / jt, 0.0], [0.0, 0.0], [0.0, 1.0 / tau_m],
+                  [0.0, 0.0]])
+    return a, b
+
+
+#: the same LQR for a rotor isolated with some effectiveness left (its estimate below the
+#: controller's ``give_up``): the lost rotor and the one opposite give the torque about a
+#: between them (each can only push, but one of them pushes either way), as cheap as the pair's
+DEGRADED_WEIGHTS = dict(FAULT_WEIGHTS, opposite=1.0)
+
+
+def fault_gains(params=None, weights: dict | None = None, grid=FAULT_RATE_GRID,
+                both: bool = False) -> dict:
+    """The u_b row of the LQR gain (``control.lqr``) of :func:`fault_model` at each yaw rate
+    of ``grid``, for either spin direction of the lost rotor: ``{yaw sign: ((r, k_1, ... k_6),
+    ...)}`` with u_b = -(k . x); ``both``: the u_a row follows (k_7 .. k_12). h is the two remaining rotors' momentum in a two-rotor hover,
+    I_p sqrt(m g / (2 k_f)) each, with the sign of the lost rotor's yaw reaction (they spin the
+    other way, and h counts a rotor's momentum against its reaction); the pair's motor time
+    constant is the mean of the rising and falling ones (one rotor of the pair speeds up while
+    the other slows down)."""
+    import control
+    import numpy as np
+
+    from ..components.controller import DEFAULT_CONTROLLER
+
+    p = params or DEFAULT_CONTROLLER
+    w = dict(FAULT_WEIGHTS, **(weights or {}))
+    jt = 0.5 * (p.J_x + p.J_y)
+    h_hover = 2.0 * p.I_rotor * math.sqrt(p.mass * p.g / (2.0 * p.k_f))
+    tau_m = max(0.5 * (p.tau_up + p.tau_down), 1e-3)
+    tau_o = max(p.tau_down, 1e-3)
+    q = np.diag([w["axis"], w["axis"], w["rate"], w["rate"], w["torque"], w["torque"]])
+    rw = np.diag([w["opposite"], w["pair"]])
+    out = {}
+    for sign in (1.0, -1.0):
+        rows = []
+        for r in grid:
+            a, b = fault_model(r, sign * h_hover, jt, p.J_z, tau_m, tau_o)
+            k, _, _ = control.lqr(a, b, q, rw)
+            k = np.asarray(k)
+            rows.append((float(r),) + tuple(float(v) for v in k[1])
+                        + (tuple(float(v) for v in k[0]) if both else ()))
+        out[sign] = tuple(rows)
+    return out
 
 
 def pole_list(poles: dict) -> list[float]:
@@ -179,11 +257,41 @@ def write_gains_module(path: Path | None = None, ssv_folder: Path | None = None)
     return path
 
 
+def fault_gains_text() -> str:
+    """The text of ``controller_gains.py``: the fault-mode LQR gains of :func:`fault_gains`."""
+    gains = fault_gains()
+    parts = ['"""Gains of the controller\'s two-rotor attitude law (``fault_law`` 2), per spin direction\n'
+             "of the lost rotor (its yaw reaction sign, ``rigidbody.YAW_SIGN``): rows of (r rad/s,\n"
+             "k_1 .. k_6), with the pair's torque command u_b = -(k . (n_a, n_b, w_a, w_b, T_b, T_a))\n"
+             "N m, interpolated linearly in the measured yaw rate r.\n\n"
+             "Generated by ``quadfdi design`` (orchestrator/design.py: ``control.lqr`` with the\n"
+             f"weights {FAULT_WEIGHTS!r} on the default airframe); do not edit by hand.\n"
+             '"""\n\nGAINS = {}\n']
+    for sign, rows in gains.items():
+        parts.append(f"\nGAINS[{sign!r}] = {_fmt(rows)}\n")
+    parts.append("\n# a rotor isolated with effectiveness left: rows of (r, k_1 .. k_6 of u_b, k_7 .. k_12\n"
+                 f"# of u_a), weights {DEGRADED_WEIGHTS!r}\nDEGRADED = {{}}\n")
+    for sign, rows in fault_gains(weights=DEGRADED_WEIGHTS, both=True).items():
+        parts.append(f"\nDEGRADED[{sign!r}] = {_fmt(rows)}\n")
+    return "".join(parts)
+
+
+def write_fault_gains_module(path: Path | None = None) -> Path:
+    """Write the fault-mode gains into ``controller_gains.py`` (default: the components
+    package's); returns its path."""
+    from ..components import controller as _controller
+
+    path = path or Path(_controller.__file__).with_name("controller_gains.py")
+    path.write_text(fault_gains_text())
+    return path
+
+
 def create_command_parser(parser) -> None:
     """``quadfdi design``."""
     parser.set_defaults(command=command)
 
 
 def command(args) -> int:
+    print(write_fault_gains_module())
     print(write_gains_module())
     return 0

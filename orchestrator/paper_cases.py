@@ -1,8 +1,9 @@
 """The paper's cases (§5) as one command: run each scenario, print one table.
 
 ``quadfdi cases [--engine inprocess] [--workers N]`` runs the scenarios in ``ssp/scenarios/``
-that reproduce Figs. 10-12 at the default (motion-capture) sensors, and a total loss with ideal,
-twice as noisy, 10 ms late and outdoor sensors, and prints, per case, the detection delay, the
+that reproduce Figs. 10-12 at the default (motion-capture) sensors, a total loss with ideal,
+twice as noisy, 10 ms late and outdoor sensors, and a total loss of each rotor in a hover 1 m
+above the ground, and prints, per case, the detection delay, the
 alarms, the tracking errors and the spin rate; the tests assert the targets on the same
 summaries.
 """
@@ -36,6 +37,11 @@ CASES = (
     ("10 ms: loss rotor 2", "square_rotor2_loss_latency10.json"),
     ("outdoor: nominal", "square_nominal_outdoor.json"),
     ("outdoor: loss rotor 2", "square_rotor2_loss_outdoor.json"),
+    # the recovery issue: a total loss in a hover 1 m above the ground
+    ("hover 1 m, loss rotor 1", "hover_1m_rotor1_loss.json"),
+    ("hover 1 m, loss rotor 2", "hover_1m_rotor2_loss.json"),
+    ("hover 1 m, loss rotor 3", "hover_1m_rotor3_loss.json"),
+    ("hover 1 m, loss rotor 4", "hover_1m_rotor4_loss.json"),
 )
 
 
@@ -69,9 +75,9 @@ def run_cases(engine: str = "inprocess", workers: int = 2, cases=CASES) -> dict[
 
 
 def format_table(results: dict[str, dict]) -> str:
-    head = (f"{'case':<22} {'status':<9} {'delay ms':>8} {'rotor':>5} {'alarms':>6} "
+    head = (f"{'case':<23} {'status':<9} {'delay ms':>8} {'rotor':>5} {'alarms':>6} "
             f"{'last off s':>10} {'rms m':>7} {'max m':>7} {'after m':>7} {'final m':>8} "
-            f"{'spin rad/s':>10}")
+            f"{'spin rad/s':>10} {'alt loss m':>10}")
     lines = [head, "-" * len(head)]
     for name, s in results.items():
         det = s.get("detection") or {}
@@ -79,12 +85,13 @@ def format_table(results: dict[str, dict]) -> str:
         last = alarms[-1][1] if alarms else None
         tr = s.get("tracking") or {}
         spin = (s.get("spin_rate") or {}).get("mean_last_2s")
+        drop = (s.get("altitude") or {}).get("loss_after_fault")
         lines.append(
-            f"{name:<22} {s['status']:<9} {fmt(det.get('delay') and det['delay'] * 1e3, '.0f'):>8} "
+            f"{name:<23} {s['status']:<9} {fmt(det.get('delay') and det['delay'] * 1e3, '.0f'):>8} "
             f"{det.get('rotor', '-')!s:>5} {len(alarms):>6} "
             f"{('on' if alarms and last is None else fmt(last, '.2f')):>10} "
             f"{fmt(tr.get('rms')):>7} {fmt(tr.get('max')):>7} {fmt(tr.get('max_after_fault')):>7} "
-            f"{fmt(tr.get('final'), '.4f'):>8} {fmt(spin, '.1f'):>10}")
+            f"{fmt(tr.get('final'), '.4f'):>8} {fmt(spin, '.1f'):>10} {fmt(drop):>10}")
     lines.append(f"predicted steady spin after a total loss: {predicted_spin_rate():.1f} rad/s "
                  "(mu m g / yaw damping)")
     return "\n".join(lines)

@@ -243,6 +243,10 @@ def format_summary(s: dict) -> str:
                  f"final {num(tr.get('final'), 'm')}"
                  + (f", max after fault {num(tr.get('max_after_fault'), 'm')}"
                     if tr.get("max_after_fault") is not None else ""))
+    alt = s.get("altitude") or {}
+    if alt.get("loss_after_fault") is not None:
+        parts.append(f"altitude lost after the fault {num(alt['loss_after_fault'], 'm')} "
+                     f"(lowest {num(alt.get('lowest_after_fault'), 'm')})")
     rtf = s.get("real_time_factor")
     parts.append(f"{s.get('steps', 0)} steps in {num(s.get('wall_time'), 's')} "
                  f"({num(rtf, 'x real time', '.2f')})")

@@ -97,7 +97,7 @@ def test_yaw_transformation_turns_the_targets():
     assert c.get("eta_des[1]") < -0.01  # north is to the left: roll left
 
 
-@pytest.mark.parametrize("law", [0, 1])
+@pytest.mark.parametrize("law", [0, 1, 2])
 def test_fault_mode_gives_up_the_isolated_rotor(law):
     c = Controller(with_values(ControllerParams(), {"fault_law": law}))
     c.u[IDX["pos[3]"]] = c.u[IDX["pos_ref[3]"]] = -2.0
@@ -111,6 +111,75 @@ def test_fault_mode_gives_up_the_isolated_rotor(law):
     c.u[IDX["rotor"]] = 0
     c.step(1e-3, 1e-3)
     assert c.get("mode") == 0
+
+
+def test_two_rotor_flight_flies_the_other_diagonal():
+    """fault_law 2: the lost rotor and the one opposite it commanded to zero; the other
+    diagonal carries the weight, vertical first; with the axis on target its differential only
+    answers the torques the motor model still has (the opposite rotor winding down), so the two
+    thrusts meet once those have died away."""
+    from quadfdi.components.allocation import allocate2, pair_axes
+
+    for rotor in (1, 2, 3, 4):
+        c = Controller()
+        c.u[IDX["pos[3]"]] = c.u[IDX["pos_ref[3]"]] = -2.0
+        c.u[IDX["fault"]], c.u[IDX["rotor"]] = 1, rotor
+        opposite = (rotor + 1) % 4 + 1
+        for k in range(1000):
+            c.step(k * 1e-3, 1e-3)
+            assert c.get("mode") == rotor
+            assert c.get(f"thrust_cmd[{rotor}]") == 0.0
+            assert c.get(f"thrust_cmd[{opposite}]") == 0.0
+            pair = [c.get(f"thrust_cmd[{i}]") for i in (1, 2, 3, 4) if i not in (rotor, opposite)]
+            assert sum(pair) == pytest.approx(HUMMINGBIRD.mass * HUMMINGBIRD.g, rel=1e-9)
+        assert pair[0] == pytest.approx(pair[1], abs=1e-6)
+    # the pair's torque axis is perpendicular to its diagonal; the differential comes first
+    axes = pair_axes(0.12, 0.12)
+    assert [a[:3] for a in axes] == [(1, 3, 2), (0, 2, 3), (1, 3, 0), (0, 2, 1)]
+    assert allocate2(6.0, 11.5, 2.0) == (6.0, 4.0)
+    assert allocate2(6.0, 1.0, -3.0) == (0.0, 3.0)
+    assert allocate2(6.0, 5.0, 9.0) == (6.0, 0.0)
+
+
+def test_a_rotor_with_effectiveness_left_keeps_flying():
+    """fault_law 2 with the detector's estimate: below give_up the isolated rotor is flown on
+    what is left of it (mode 4 + rotor), at or above it given up; once the low-passed estimate
+    is there, for good."""
+    c = Controller()
+    c.u[IDX["pos[3]"]] = c.u[IDX["pos_ref[3]"]] = -2.0
+    c.u[IDX["fault"]], c.u[IDX["rotor"]] = 1, 2
+    c.u[IDX["alpha_hat[2]"]] = 0.8
+    for k in range(200):
+        c.step(k * 1e-3, 1e-3)
+    assert c.get("mode") == 6 and c.given_up == 0
+    c.u[IDX["alpha_hat[2]"]] = 0.99  # gone: two-rotor flight
+    c.step(0.2, 1e-3)
+    assert c.get("mode") == 2 and c.get("thrust_cmd[2]") == 0.0 and c.given_up == 0
+    for k in range(300):
+        c.step(0.201 + k * 1e-3, 1e-3)
+    assert c.given_up == 2
+    c.u[IDX["alpha_hat[2]"]] = 0.5  # a frozen estimate no longer brings it back
+    c.step(0.6, 1e-3)
+    assert c.get("mode") == 2
+    c.u[IDX["fault"]] = 0  # the decision cleared: normal mode, nothing given up
+    c.step(0.601, 1e-3)
+    assert c.get("mode") == 0 and c.given_up == 0
+
+
+def test_reference_acceleration_is_low_passed():
+    """acc_ref_tau: a step of the reference acceleration reaches the outer loop with the
+    first-order lag (1 - exp(-t / tau)), so a waypoint switch does not step the attitude."""
+    import math
+
+    c = hover_controller()
+    c.u[IDX["acc_ref[1]"]] = 1.0
+    tau = c.params.acc_ref_tau
+    assert tau > 0.0
+    c.step(0.0, 1e-3)  # the first step takes the reference as it is
+    c.u[IDX["acc_ref[1]"]] = 2.0
+    for k in range(100):
+        c.step((k + 1) * 1e-3, 1e-3)
+    assert c.acc[0] == pytest.approx(2.0 - math.exp(-0.1 / tau), rel=1e-9)
 
 
 def test_state_round_trip():

@@ -182,7 +182,7 @@ def test_two_plant_instances_run_independently(unzipped):
     ("plant", {"m_body": -1.0}, ["plant.m_body", "-1.0", "within (0, inf]"]),
     ("plant", {"f_max": 0.0}, ["plant.f_max", "0.0", "within (0, inf]"]),
     ("plant", {"f_max": 1.0}, ["plant.f_max", "1.0", "greater than the hover thrust"]),
-    ("controller", {"fault_law": 2}, ["controller.fault_law", "2", "within [0, 1]"]),
+    ("controller", {"fault_law": 3}, ["controller.fault_law", "3", "within [0, 2]"]),
     ("detector", {"window1": 0.0}, ["detector.window1", "0.0", "within (0, 10]"]),
     ("trajectory", {"waypoint_time[3]": 0.5},
      ["trajectory.waypoint_time[3]", "0.5", "at or after waypoint_time[2] = 1 s"]),

@@ -153,15 +153,19 @@ def format_summary(rows: Sequence[dict], title: str = "", out: Path | None = Non
                      f"{fmt(_q(delays, 1.0), '.0f')}; crashed "
                      f"{sum(r['status'] == 'crashed' for r in fl)}")
         lines.append(f"  {'LOE':>9} {'flights':>7} {'detected':>8} {'delay ms':>8} "
-                     f"{'err after fault m (median/max)':>30} {'final m':>8} {'crashed':>7}")
+                     f"{'err after fault m (median/max)':>30} {'alt loss m (median/max)':>23} "
+                     f"{'final m':>8} {'crashed':>7}")
         for label, _, grp in severity_groups(fl):
             d = [r["detection_delay"] * 1e3 for r in grp if r.get("detected")]
             errs = [r["tracking_max_after_fault"] for r in grp
                     if r.get("tracking_max_after_fault") is not None]
             finals = [r["tracking_final"] for r in grp if r.get("tracking_final") is not None]
+            drops = [r["altitude_loss_after_fault"] for r in grp
+                     if r.get("altitude_loss_after_fault") is not None]
             err = f"{fmt(_q(errs, .5))} / {fmt(_q(errs, 1.0))}"
+            drop = f"{fmt(_q(drops, .5))} / {fmt(_q(drops, 1.0))}"
             lines.append(f"  {label:>9} {len(grp):>7} {_pct(_rate(grp)):>8} "
-                         f"{fmt(_q(d, .5), '.0f'):>8} {err:>30} {fmt(_q(finals, .5)):>8} "
+                         f"{fmt(_q(d, .5), '.0f'):>8} {err:>30} {drop:>23} {fmt(_q(finals, .5)):>8} "
                          f"{sum(r['status'] == 'crashed' for r in grp):>7}")
     fa = _false_alarm_flights(good)
     if fa:

@@ -26,7 +26,7 @@ ORPHAN_EXIT = 75
 SUMMARY_COLUMNS = ("status", "error", "detected", "detection_delay", "detection_rotor",
                    "isolation_correct", "n_alarms", "false_alarm_time", "alarm_time_after_fault",
                    "tracking_rms", "tracking_max", "tracking_max_after_fault", "tracking_final",
-                   "spin_rate", "stop_time", "wall_time")
+                   "altitude_lowest_after_fault", "altitude_loss_after_fault", "spin_rate", "stop_time", "wall_time")
 #: the columns that change from run to run (everything else is determined by the spec)
 TIMING_COLUMNS = ("wall_time",)
 
@@ -40,6 +40,7 @@ def summary_row(summary: dict) -> dict:
     alarms = summary.get("alarms") or []
     det = summary.get("detection")
     tr = summary.get("tracking") or {}
+    alt = summary.get("altitude") or {}
 
     def overlap(lo, hi):
         total = 0.0
@@ -64,6 +65,8 @@ def summary_row(summary: dict) -> dict:
         "tracking_max": tr.get("max"),
         "tracking_max_after_fault": tr.get("max_after_fault"),
         "tracking_final": tr.get("final"),
+        "altitude_lowest_after_fault": alt.get("lowest_after_fault"),
+        "altitude_loss_after_fault": alt.get("loss_after_fault"),
         "spin_rate": (summary.get("spin_rate") or {}).get("mean_last_2s"),
         "stop_time": stop,
         "wall_time": None,

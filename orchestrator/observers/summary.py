@@ -94,7 +94,10 @@ class Summary(Observer):
     detector.rotor != 0, or null; ``alarms``: [[t_on, t_off], ...] with detector.fault == 1
     (t_off null if still on at the end); ``tracking`` {rms, max, final, max_after_fault}, m:
     |plant.pos - trajectory.pos_ref| over the run, the final distance from plant.pos to the last
-    waypoint, the largest error from the fault onset on (null without fault); ``spin_rate``
+    waypoint, the largest error from the fault onset on (null without fault); ``altitude``
+    {lowest, lowest_after_fault, loss_after_fault}, m: the lowest altitude (-plant.pos[3]) over
+    the run and from the fault onset on, and how far below its altitude at the onset the vehicle
+    went after it (0 if never below; null without fault); ``spin_rate``
     {final, mean_last_2s} of plant.omega[3], rad/s.
     """
 
@@ -121,6 +124,7 @@ class Summary(Observer):
         self._flags = loc([f"{det}.fault", f"{det}.rotor"])
         self._spin = loc([f"{plant}.omega[3]"])
         self._err = [0.0] * n if self._pos and self._ref else None
+        self._alt = [0.0] * n if self._pos else None
         self._fault = [0] * n if self._flags else None
         self._rotor = [0] * n if self._flags else None
         self._omega = [0.0] * n if self._spin else None
@@ -131,6 +135,7 @@ class Summary(Observer):
             (s1, j1), (s2, j2), (s3, j3) = self._pos
             px, py, pz = outputs[s1][j1], outputs[s2][j2], outputs[s3][j3]
             self._last_pos = (px, py, pz)
+            self._alt[k] = -pz
             if self._err is not None:
                 (r1, i1), (r2, i2), (r3, i3) = self._ref
                 ex = px - outputs[r1][i1]
@@ -194,6 +199,16 @@ class Summary(Observer):
         if self._last_pos is not None and self.final_waypoint is not None:
             tracking["final"] = math.dist(self._last_pos, self.final_waypoint)
         out["tracking"] = tracking
+
+        altitude = {"lowest": None, "lowest_after_fault": None, "loss_after_fault": None}
+        if self._alt is not None and n:
+            alt = self._alt[:n]
+            altitude["lowest"] = min(alt)
+            if onset_k is not None and onset_k < n:
+                low = min(alt[onset_k:])
+                altitude["lowest_after_fault"] = low
+                altitude["loss_after_fault"] = max(0.0, alt[onset_k] - low)
+        out["altitude"] = altitude
 
         spin = {"final": None, "mean_last_2s": None}
         if self._omega is not None and n:
