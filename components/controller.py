@@ -72,9 +72,12 @@ class ControllerParams(ModelParams):
                               lo_open=True)
     rho_red: float = param(80.0, "rad/s2", "reduced attitude: switching gain", 0.0)
     eps_red: float = param(1.0, "rad/s", "reduced attitude: sigmoid width", 0.0, lo_open=True)
-    give_up_tau: float = param(0.05, "s", "time constant of the low-pass on the isolated "
+    recover: float = param(0.5, "1", "fault mode: an isolated rotor stays isolated while its "
+                           "estimate is at or above this, even when the detector's decision "
+                           "clears (as Table 1 clears a partial loss)", 0.0, 1.0)
+    give_up_tau: float = param(0.1, "s", "time constant of the low-pass on the isolated "
                                "rotor's estimate that decides giving it up for good", 0.0, 10.0)
-    give_up: float = param(0.97, "1", "fault mode: an isolated rotor whose estimated loss of "
+    give_up: float = param(0.9, "1", "fault mode: an isolated rotor whose estimated loss of "
                            "effectiveness alpha_hat is below this keeps flying on what is left; "
                            "at or above it, it is not flown (two-rotor flight), for good once the "
                            "estimate low-passed over give_up_tau is there", 0.0, 1.0)
@@ -176,12 +179,12 @@ class Controller(Component):
     # and pitch come from the outer loop's force (eqs. 11-19), its tilt limit from the mode
     INITIAL_DEPENDENCIES = {
         "thrust_cmd": ("*",),
-        "mode": ("fault", "rotor"),
+        "mode": ("fault", "rotor", "alpha_hat"),
         "eta_des": ("pos", "vel", "pos_ref", "vel_ref", "acc_ref", "eta[3]", "fault", "rotor",
                     "mass", "g", "drag_x", "drag_y", "drag_z", "lambda_xy", "lambda_z",
                     "rho_xy", "rho_z", "eps_xy", "eps_z", "ki_xy", "ki_z", "int_max_pos",
                     "tilt_max", "tilt_max_fault"),
-        "eta_des[3]": ("yaw_ref", "eta[3]", "fault", "rotor"),
+        "eta_des[3]": ("yaw_ref", "eta[3]", "fault", "rotor", "alpha_hat"),
     }
 
     @classmethod
@@ -205,6 +208,7 @@ class Controller(Component):
     def reset(self) -> None:
         self.mode = 0
         self.given_up = 0  # the rotor given up in this fault mode (0: none yet)
+        self.held = 0  # the rotor isolated last, kept while its estimate is at or above recover
         self.alpha_f = 0.0  # the isolated rotor's estimate, low-passed over give_up_tau
         self.integ = [0.0] * 6  # integrals of the x, y, z, phi, theta, psi errors, m.s / rad.s
         self._err = [0.0] * 6
@@ -307,6 +311,7 @@ class Controller(Component):
             self.integ[3:6] = [0.0, 0.0, 0.0]  # the attitude integrators belong to one mode
         # the isolated rotor is given up for good once its low-passed estimate says it is gone
         lost = self.mode - 4 if self.mode > 4 else self.mode
+        self.held = lost
         if lost == 0:
             self.given_up, self.alpha_f = 0, 0.0
         elif self.given_up != lost:
@@ -338,6 +343,9 @@ class Controller(Component):
         fault = int(round(u[IN.fault]))
         rotor = int(round(u[IN.rotor]))
         lost = rotor if (fault == 1 and 1 <= rotor <= 4) else 0
+        if (lost == 0 and self.held and p.fault_law == 2
+                and u[IN.alpha_hat + self.held - 1] >= p.recover):
+            lost = self.held  # a partial loss the decision has cleared is still there
         alpha = 0.0
         if lost and self.given_up != lost:
             alpha = min(max(u[IN.alpha_hat + lost - 1], 0.0), 1.0)
@@ -520,13 +528,14 @@ class Controller(Component):
         return (p.J_x * wdx + gx + p.drag_p * pr, p.J_y * wdy + gy + p.drag_q * qr)
 
     def get_state(self) -> dict:
-        return {"mode": self.mode, "given_up": self.given_up, "alpha_f": self.alpha_f, "integ": list(self.integ), "u": list(self.u),
+        return {"mode": self.mode, "given_up": self.given_up, "held": self.held, "alpha_f": self.alpha_f, "integ": list(self.integ), "u": list(self.u),
                 "y": list(self.y), "est": self.est, "rates": self.rates,
                 "motors": list(self.motors), "att_ref": self.att_ref, "dt": self._dt}
 
     def set_state(self, state: dict) -> None:
         self.mode = int(state["mode"])
         self.given_up = int(state["given_up"])
+        self.held = int(state["held"])
         self.alpha_f = float(state["alpha_f"])
         self.integ = [float(v) for v in state["integ"]]
         self.u = [float(v) for v in state["u"]]

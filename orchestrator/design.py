@@ -59,7 +59,7 @@ DEFAULT_PROFILE = "mocap"
 #: switched off); inputs (tau_a, u_b), N m. tau_a is what the rotor opposite the lost one would
 #: give: it is not flown (two-rotor flight), and its weight only keeps the gains bounded where the
 #: gyroscopic coupling that makes the pair alone sufficient passes through zero (docs/design.md).
-FAULT_WEIGHTS = {"axis": 30.0, "rate": 0.003, "torque": 0.0, "pair": 1.0, "opposite": 1.0e4}
+FAULT_WEIGHTS = {"axis": 20.0, "rate": 0.002, "torque": 0.0, "pair": 0.5, "opposite": 1.0e4}
 #: the yaw rates r the fault-mode gains are tabulated at, rad/s: dense around hover spin-up,
 #: where the coupling (J_z - J_t) r + h changes sign, out to beyond the steady spin of two-rotor
 #: flight (mu m g / drag_r, about 41 rad/s for the default airframe)

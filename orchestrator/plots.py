@@ -1,6 +1,7 @@
 """PNG plots of a recorded run, in the manner of the paper's figures.
 
-* ``flight_path.png``: top view (x-y) with the waypoints, and altitude -z over time (Figs. 11-12);
+* ``flight_path.png``: top view (x-y) with the waypoints, and altitude -z over time with the
+  lowest point after the fault (Figs. 11-12);
 * ``fault_flags.png``: detector flag1, flag2 and fault over time with the fault intervals shaded
   (red: alpha >= 0.99, a lost rotor; yellow: a loss of effectiveness) and the gust green (Fig. 10);
 * ``residuals.png``: residues of phi, theta, x, y, z with their adaptive bounds (Fig. 6);
@@ -15,6 +16,8 @@ Real, steps for an Integer, Boolean or Enumeration, steps over the distinct valu
 global backend change).
 """
 from __future__ import annotations
+
+import math
 
 from pathlib import Path
 from typing import Sequence
@@ -99,9 +102,11 @@ def write_plots(rec: Recorder, out: str | Path, *,
                 faults: Sequence[tuple[float, float, int, float]] = (),
                 gusts: Sequence[tuple[float, float]] = (), title: str = "",
                 plant: str = "plant", trajectory: str = "trajectory",
-                detector: str = "detector") -> list[Path]:
+                detector: str = "detector", altitude: dict | None = None) -> list[Path]:
     """Write the plots into folder ``out``; returns the files written.
 
+    ``altitude``: the summary's altitude figures; the lowest point after the fault and the
+    altitude lost after it are marked on the altitude plot.
     ``waypoints`` are ``(t, x, y, z)`` (:func:`quadfdi.components.trajectory.waypoints`),
     ``faults`` ``(t_start, t_end, rotor, alpha)`` (:func:`.observers.fault_intervals`), ``gusts``
     ``(t_start, t_end)`` (:func:`.observers.gust_intervals`).
@@ -149,6 +154,14 @@ def write_plots(rec: Recorder, out: str | Path, *,
         top.set_aspect("equal", adjustable="datalim")
         top.legend(fontsize=8)
         top.set_title("top view", fontsize=9)
+        low = (altitude or {}).get("lowest_after_fault")
+        if low is not None and all(p is not None for p in pos):
+            k = min(range(len(t)), key=lambda i: (-pos[2][i] - low, i)
+                    if t[i] >= faults[0][0] - 1e-9 else (math.inf, i)) if faults else None
+            if k is not None:
+                alt.plot([t[k]], [low], "v", color="C3", ms=7,
+                         label=f"lowest after the fault {low:.2f} m "
+                               f"(lost {altitude.get('loss_after_fault') or 0.0:.2f} m)")
         alt.set_xlabel("time, s")
         alt.set_ylabel("altitude -z, m")
         _shade(alt, faults, gusts)

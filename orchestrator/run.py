@@ -182,7 +182,7 @@ def run_scenario(path: str | Path, engine: str = "inprocess", out: str | Path | 
                                       faults=fault_intervals(scenario.events, result.stop_time),
                                       gusts=gust_intervals(scenario.params.get("wind"),
                                                            scenario.events, result.stop_time),
-                                      title=title)
+                                      title=title, altitude=report.get("altitude"))
             else:
                 written = write_signal_plots(recorder, out, title=title)
             files += [p.name for p in written]
