@@ -49,7 +49,7 @@ def test_quiet_output_interval_and_no_plots(tmp_path, capsys):
                  "--output-interval", "50", "--no-plots"]) == 0
     assert capsys.readouterr().out == ""
     rows = (out / "results.csv").read_text().splitlines()
-    assert [r.split(",")[0] for r in rows[1:]] == ["0.0", "0.05", "0.1", "0.15", "0.2"]
+    assert [r.split(",")[0] for r in rows[1:]] == ["0", "0.05", "0.1", "0.15", "0.2"]
     assert sorted(p.name for p in out.iterdir()) == ["results.csv", "summary.json"]
 
 

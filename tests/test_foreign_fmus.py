@@ -311,7 +311,7 @@ def test_record_from_the_scenario_and_the_command_line(typed_fmu, tmp_path, caps
     assert "2 outputs recorded: a.y in [0, 1], final 1" in capsys.readouterr().out
     with (out / "results.csv").open() as f:
         assert f.readline().strip() == "time,a.y,a.label"
-        assert f.readline().strip() == '0.0,0.0,"-"'
+        assert f.readline().strip() == '0,0,"-"'  # reals in their shortest exact text
     assert main(["run", str(path), "--out", str(out), "--record", "a.steps", "--quiet"]) == 0
     s = json.loads((out / "summary.json").read_text())
     assert list(s["variables"]) == ["a.steps"]

@@ -107,11 +107,40 @@ def test_csv_has_time_then_columns_and_integers(tmp_path):
     rec.finish(RunResult("completed", 100, 0.1))
     lines = write_csv(rec, tmp_path / "r.csv").read_text().splitlines()
     assert lines[0] == "time,plant.pos[1],detector.fault"
-    assert lines[1] == "0.0,0.0,0"
+    assert lines[1] == "0,0,0"  # reals in their shortest exact text
     assert lines[4] == "0.03,0.03,1"
     assert len(lines) == 1 + 11
     with pytest.raises(KeyError, match="plant.nope"):
         Recorder(["plant.nope"]).start(INFO)
+
+
+def test_csv_values_read_back_bit_for_bit(tmp_path):
+    """Every recorded double reads back as the same bits; integers, booleans and strings keep
+    their types; the String column is quoted, a quote inside doubled."""
+    import csv
+    import struct
+
+    reals = [0.0, -0.0, 0.1 + 0.2, 1e-7, 5e-324, 1e22, -1.7976931348623157e308, math.pi,
+             math.nan, math.inf, -math.inf, 3.0220000000000002]
+    info = RunInfo(("a", "b"), (("x", "n"), ("on", "s")), (("Real", "Integer"),
+                                                            ("Boolean", "String")),
+                   0.001, 0.0, len(reals) - 1)
+    rec = Recorder()
+    rec.start(info)
+    for k, x in enumerate(reals):
+        rec.observe(k, k * 0.001, [[x, -k], [k % 2 == 1, f'say "{k}", ok']])
+    rec.finish(RunResult("completed", len(reals) - 1, 0.011))
+    with write_csv(rec, tmp_path / "r.csv").open(newline="") as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == ["time", "a.x", "a.n", "b.on", "b.s"]
+    bits = [struct.pack("<d", float(r[1])) for r in rows[1:]]
+    assert bits == [struct.pack("<d", x) for x in reals]
+    assert [int(r[2]) for r in rows[1:]] == [-k for k in range(len(reals))]
+    assert [r[3] for r in rows[1:]] == ["0", "1"] * (len(reals) // 2)
+    assert rows[4][4] == 'say "3", ok'
+    assert 'say ""3"", ok' in (tmp_path / "r.csv").read_text()
+    assert rec.column("a.n")[:3] == [0, -1, -2] and rec.column("b.on")[:2] == [False, True]
+    assert math.copysign(1.0, rec.column("a.x")[1]) == -1.0
 
 
 def test_progress_bar_draws_and_ends_the_line():
