@@ -73,11 +73,19 @@ def _line(ax, t, v, *args, **kw):
 
 
 def _figure(rows: int, height: float = 2.2, width: float = 8.0):
+    """A figure of ``rows`` panels over one time axis, on fixed margins (in inches: room for
+    the y tick labels and a two-line label on the left, the x label below, a title above).
+    Constrained layout measured every text of the figure and took half of the plotting time."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(width, 0.8 + height * rows), layout="constrained")
+    total = 0.8 + height * rows
+    fig = Figure(figsize=(width, total))
     FigureCanvasAgg(fig)
+    left, right, bottom, top, gap = 1.0, 0.2, 0.5, 0.35, 0.12  # in
+    fig.subplots_adjust(left=left / width, right=1.0 - right / width, bottom=bottom / total,
+                        top=1.0 - top / total,
+                        hspace=gap * rows / max(total - bottom - top - gap * (rows - 1), 0.1))
     axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
     return fig, list(axes)
 
