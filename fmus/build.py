@@ -29,6 +29,7 @@ Each FMU is built by pythonfmu's ``FmuBuilder`` in a child process (the builder 
 from __future__ import annotations
 
 import ast
+import functools
 import hashlib
 import importlib.metadata
 import json
@@ -113,6 +114,19 @@ def _imports(text: str, where: str) -> tuple[set[str], set[str]]:
     return absolute, relative
 
 
+@functools.lru_cache(maxsize=1)
+def _distributions() -> tuple[dict, list[str]]:
+    """(import name -> distributions, quadfdi's requirement lines) of this environment, once
+    per process: scanning every installed distribution's files took 0.35 s, per FMU, on every
+    staleness check (``quadfdi run`` with the cosim engine checks all six)."""
+    dists = importlib.metadata.packages_distributions()
+    try:
+        specs = importlib.metadata.requires("quadfdi") or []
+    except importlib.metadata.PackageNotFoundError:
+        specs = []
+    return dists, specs
+
+
 def _third_party(name: str, wrapper: str) -> list[str]:
     """Requirement lines for what the wrapper, the adapter and the component import."""
     pkg = _components_dir()
@@ -130,11 +144,7 @@ def _third_party(name: str, wrapper: str) -> list[str]:
         found |= absolute
         todo.extend(relative)
     found -= set(sys.stdlib_module_names) | {"__future__", "pythonfmu"}
-    dists = importlib.metadata.packages_distributions()
-    try:
-        specs = importlib.metadata.requires("quadfdi") or []
-    except importlib.metadata.PackageNotFoundError:
-        specs = []
+    dists, specs = _distributions()
     lines = []
     for top in sorted(found):
         dist = (dists.get(top) or [top])[0]
