@@ -400,12 +400,15 @@ class FaultDetector(Component):
         upper = [0.0] * 12
         lower = [0.0] * 12
         inside = 1
-        for n, i in enumerate(self._mon):
-            mean = w["r"][n].push(r[i])                 # (1/T) int_{t-T}^t r
-            dev = w["d"][n].push(r[i] - mean)           # (1/T) int (r - (1/T) int r)
-            upper[i] = p.K_u1[i] * mean + p.K_u2[i] * dev + self._K3u[i]   # eq. (38)
-            lower[i] = p.K_l1[i] * mean + p.K_l2[i] * dev - self._K3l[i]   # eq. (39)
-            if not lower[i] <= r[i] <= upper[i]:
+        ku1, ku2, kl1, kl2 = p.K_u1, p.K_u2, p.K_l1, p.K_l2
+        k3u, k3l = self._K3u, self._K3l
+        for wr, wd, i in zip(w["r"], w["d"], self._mon):
+            ri = r[i]
+            mean = wr.push(ri)                          # (1/T) int_{t-T}^t r
+            dev = wd.push(ri - mean)                    # (1/T) int (r - (1/T) int r)
+            up = upper[i] = ku1[i] * mean + ku2[i] * dev + k3u[i]   # eq. (38)
+            lo = lower[i] = kl1[i] * mean + kl2[i] * dev - k3l[i]   # eq. (39)
+            if not lo <= ri <= up:
                 inside = 0
         self.flag1 = 1 if w["f1"].push(inside) >= p.threshold1 else 0
         alpha_ma = [wa.push(a) for wa, a in zip(w["a"], self.alpha)]

@@ -131,7 +131,27 @@ class Component:
 
     def check_inputs(self) -> None:
         """Raise :class:`.errors.InputError` for a non-finite input or one outside its range."""
-        for var, value in zip(self.INPUTS, self.u):
+        # every step: one sum says all inputs are finite (a nan or an infinity makes it
+        # non-finite; only an overflow of finite values takes the full check for nothing), and
+        # only the inputs with a finite bound are compared
+        u = self.u
+        cls = type(self)
+        bounded = cls.__dict__.get("_bounded_inputs")
+        if bounded is None or bounded[0] is not cls.INPUTS:
+            bounded = cls._bounded_inputs = (cls.INPUTS, tuple(
+                (i, v.lo, v.hi) for i, v in enumerate(cls.INPUTS)
+                if v.lo != -math.inf or v.hi != math.inf))
+        try:
+            fine = math.isfinite(sum(u))
+        except TypeError:
+            fine = False
+        if fine:
+            for i, lo, hi in bounded[1]:
+                if not lo <= u[i] <= hi:
+                    break
+            else:
+                return
+        for var, value in zip(self.INPUTS, u):
             if not math.isfinite(value):
                 raise InputError(var.name, value, "a finite number", self.NAME)
             if not var.lo <= value <= var.hi:

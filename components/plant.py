@@ -104,15 +104,21 @@ def derivative(s, fe, h_rotor: float, wf, wm, c: BodyConstants) -> list:
             -thrust * (ct * cp) + (wf[2] - c.drag_z * vz) * inv_m + c.g]
 
 
-def _stage(f0, fcmd, kexp, eff, ip_kf: float):
-    """Motor thrusts at a stage time (exact first-order lag), delivered thrusts, momentum."""
+def _stage(f0, fcmd, kexp, eff, yaw_k):
+    """Motor thrusts at a stage time (exact first-order lag), delivered thrusts, momentum;
+    ``yaw_k[i]`` is YAW_SIGN[i] * eff[i] * ip_kf, the same for every stage of a step."""
     fe = [0.0, 0.0, 0.0, 0.0]
     h = 0.0
-    for i in range(4):
+    sqrt = math.sqrt
+    for i in (0, 1, 2, 3):
         fi = fcmd[i] + (f0[i] - fcmd[i]) * kexp[i]
         fe[i] = eff[i] * fi
-        h -= YAW_SIGN[i] * eff[i] * ip_kf * math.sqrt(fi)
+        h -= yaw_k[i] * sqrt(fi)
     return fe, h
+
+
+_ONES = (1.0, 1.0, 1.0, 1.0)
+_CMD, _ALPHA, _WF, _WM = IN.thrust_cmd, IN.alpha, IN.wind_force, IN.wind_moment
 
 
 def advance(s: list, f: list, u, dt: float, pc: PlantConstants) -> tuple[list, list]:
@@ -123,23 +129,32 @@ def advance(s: list, f: list, u, dt: float, pc: PlantConstants) -> tuple[list, l
     (1 - alpha) of its thrust, reaction torque and spin momentum)."""
     c, m = pc
     fmax = m.f_max
-    fcmd = [min(max(v, 0.0), fmax) for v in u[IN.thrust_cmd:IN.thrust_cmd + 4]]
-    eff = [1.0 - min(max(a, 0.0), 1.0) for a in u[IN.alpha:IN.alpha + 4]]
-    wf = u[IN.wind_force:IN.wind_force + 3]
-    wm = u[IN.wind_moment:IN.wind_moment + 3]
+    fcmd = [min(max(v, 0.0), fmax) for v in u[_CMD:_CMD + 4]]
+    eff = [1.0 - min(max(a, 0.0), 1.0) for a in u[_ALPHA:_ALPHA + 4]]
+    wf = u[_WF:_WF + 3]
+    wm = u[_WM:_WM + 3]
     lag = m.lag
     if not lag:
         f = fcmd
-    h = dt / m.n_substeps
+    n = m.n_substeps
+    h = dt / n
     hh, h6 = 0.5 * h, h / 6.0
     ip_kf = c.ip_kf
-    for _ in range(m.n_substeps):
-        taus = [(m.tau_up if v > fi else m.tau_down) if lag else 0.0 for v, fi in zip(fcmd, f)]
-        k_half = [math.exp(-hh / tau) if tau > 0.0 else 0.0 for tau in taus]
+    # the rotors' spin momentum per sqrt(N), eq. (4): the same at every stage
+    yaw_k = [YAW_SIGN[i] * eff[i] * ip_kf for i in (0, 1, 2, 3)]
+    tau_up, tau_down = m.tau_up, m.tau_down
+    exp = math.exp
+    for _ in range(n):
+        if lag:
+            taus = [tau_up if v > fi else tau_down for v, fi in zip(fcmd, f)]
+            k_half = [exp(-hh / tau) if tau > 0.0 else 0.0 for tau in taus]
+        else:
+            k_half = [0.0, 0.0, 0.0, 0.0]
         k_full = [k * k for k in k_half]
-        fe0, h0 = _stage(f, fcmd, (1.0, 1.0, 1.0, 1.0), eff, ip_kf)
-        fe1, h1 = _stage(f, fcmd, k_half, eff, ip_kf)
-        fe2, h2 = _stage(f, fcmd, k_full, eff, ip_kf)
+        fe0, h0 = _stage(f, fcmd, _ONES, eff, yaw_k)
+        fe1, h1 = _stage(f, fcmd, k_half, eff, yaw_k)
+        fe2, h2 = _stage(f, fcmd, k_full, eff, yaw_k)
+        # RK4 stages, eq. (31)
         k1 = derivative(s, fe0, h0, wf, wm, c)
         k2 = derivative([a + hh * b for a, b in zip(s, k1)], fe1, h1, wf, wm, c)
         k3 = derivative([a + hh * b for a, b in zip(s, k2)], fe1, h1, wf, wm, c)

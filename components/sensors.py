@@ -146,6 +146,7 @@ class Sensors(Component):
         self._latency = [int(n) + p.latency for n in _channels(p, "latency")]
         self._a_dt = -1.0
         self._a = [0.0] * 12
+        self._drift_k = [0.0] * 12
         self.reset()
 
     def reset(self) -> None:
@@ -169,20 +170,20 @@ class Sensors(Component):
         self._stepped = True
         if dt != self._a_dt:
             self._a = [math.exp(-dt / tau) for tau in self._drift_tau]
+            # the drift's innovation factor s sqrt(1 - a^2), as the product is evaluated
+            self._drift_k = [s * math.sqrt(1.0 - a * a) for s, a in zip(self._drift_sigma,
+                                                                       self._a)]
             self._a_dt = dt
-        y = self.y
-        for c in range(12):
-            h = self.history[c]
-            h.append(self.u[c])
+        y, u, drift = self.y, self.u, self.drift
+        for c, h, rng, s, a, k, sigma, b in zip(range(12), self.history, self._rngs,
+                                                self._drift_sigma, self._a, self._drift_k,
+                                                self._sigma, self._bias):
+            h.append(u[c])
             del h[0]
-            rng = self._rngs[c]
-            s = self._drift_sigma[c]
-            if s > 0.0:
-                a = self._a[c]
-                self.drift[c] = a * self.drift[c] + s * math.sqrt(1.0 - a * a) * rng.gauss(0.0, 1.0)
-            sigma = self._sigma[c]
+            if s > 0.0:  # d_k+1 = a d_k + s sqrt(1 - a^2) v_k
+                drift[c] = a * drift[c] + k * rng.gauss(0.0, 1.0)
             noise = sigma * rng.gauss(0.0, 1.0) if sigma > 0.0 else 0.0
-            y[c] = h[0] + self._bias[c] + self.drift[c] + noise
+            y[c] = h[0] + b + drift[c] + noise
 
     def get_state(self) -> dict:
         return {"u": list(self.u), "y": list(self.y), "drift": list(self.drift),

@@ -34,6 +34,7 @@ from __future__ import annotations
 import importlib
 import json
 import math
+import operator
 import sys
 
 import pythonfmu
@@ -76,6 +77,8 @@ class ComponentSlave(Fmi2Slave):
 
     def _register(self) -> None:
         # value reference -> index into u / y, for the batched accessors below
+        self._pickers: dict = {}   # cast -> (value references, picker of y)
+        self._placers = None       # (value references, indices into u)
         self._in_ix: dict[int, int] = {}
         self._out_ix: dict[int, int] = {}
         for i, v in enumerate(self._cls.INPUTS):
@@ -108,25 +111,38 @@ class ComponentSlave(Fmi2Slave):
     # cost at 1 ms). Anything else (parameters, initialization, a wrong type) takes the
     # general path of pythonfmu, which also reports errors.
     def _fast_get(self, vrs, cast):
-        """Outputs while stepping, or None for anything the general path must handle."""
+        """Outputs while stepping, or None for anything the general path must handle. The
+        index picker of the last value-reference list of each type is kept: a host asks for the
+        same list every step."""
         inst = self._inst
-        if inst.phase == self._stepping:
-            y, ix = inst.component.y, self._out_ix
+        if inst.phase != self._stepping:
+            return None
+        last = self._pickers.get(cast)
+        if last is None or last[0] != vrs:
             try:
-                return [cast(y[ix[vr]]) for vr in vrs]
+                idx = [self._out_ix[vr] for vr in vrs]
             except KeyError:
-                pass
-        return None
+                return None
+            last = self._pickers[cast] = (list(vrs), _picker(idx))
+        got = last[1](inst.component.y)
+        # pythonfmu reads a list; its PyFloat_AsDouble takes an int as well, an Integer
+        # output must be an int
+        return list(got) if cast is float else [int(v) for v in got]
 
     def _fast_set(self, vrs, values) -> bool:
         """Inputs while stepping; False when the general path must handle the call."""
-        ix = self._in_ix
         inst = self._inst
-        if inst.phase != self._stepping or not all(vr in ix for vr in vrs):
+        if inst.phase != self._stepping:
             return False
+        last = self._placers
+        if last is None or last[0] != vrs:
+            ix = self._in_ix
+            if not all(vr in ix for vr in vrs):
+                return False
+            last = self._placers = (list(vrs), [ix[vr] for vr in vrs])
         u = inst.u
-        for vr, value in zip(vrs, values):
-            u[ix[vr]] = value
+        for i, value in zip(last[1], values):
+            u[i] = value
         inst.stale_outputs = True
         return True
 
@@ -224,6 +240,16 @@ class ComponentSlave(Fmi2Slave):
             return json.loads(state.decode("utf-8"))
         except (UnicodeDecodeError, ValueError) as exc:
             return {"format": None, "error": f"serialized state is not valid JSON ({exc})"}
+
+
+def _picker(idx: list[int]):
+    """A function of a list giving the items at ``idx`` as a sequence, picked in C."""
+    if len(idx) == 1:
+        i = idx[0]
+        return lambda y: (y[i],)
+    if not idx:
+        return lambda y: ()
+    return operator.itemgetter(*idx)
 
 
 # every callback pythonfmu forwards: an exception in one of them must be logged and balanced

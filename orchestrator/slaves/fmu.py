@@ -184,7 +184,13 @@ class FmuSlave(Slave):
         c = self._fmu.component
         for fam, pos, vr, val, setter in plan:
             if fam == "Real":
-                val[:] = [float(values[n]) for n in pos]
+                if len(plan) == 1 and len(values) == len(pos):
+                    try:  # the common case: one batch of reals in the order given
+                        val[:] = values
+                    except TypeError:
+                        val[:] = [float(values[n]) for n in pos]
+                else:
+                    val[:] = [float(values[n]) for n in pos]
             elif fam == "Integer":
                 val[:] = [int(round(values[n])) for n in pos]
             else:
