@@ -1,7 +1,17 @@
 """Speed of the FMU co-simulation: our master (cosim and inprocess engines) and libcosim, side by
-side in one run on one scenario, and where the time of the cosim run goes.
+side in one run on one scenario, the whole ``quadfdi run`` by phase, where the time of the cosim
+run goes, and (``--baseline REF``) the same against another commit.
 
-    .venv/bin/python benchmarks/cosim_speed.py [SCENARIO] [--fmu-dir DIR] [--profile-seconds S]
+    .venv/bin/python benchmarks/cosim_speed.py [SCENARIO] [--fmu-dir DIR] [--end S]
+        [--profile-seconds S] [--baseline REF] [--repeat N]
+
+``--end`` cuts or extends the scenario (default: its own end). The whole run is what ``quadfdi
+run SCENARIO --out DIR`` does after its imports: the FMUs' staleness check (cosim), stepping,
+results.csv, summary, plots; its ratio to the stepping alone is printed per engine. With
+``--baseline REF`` (a commit, e.g. ``main``) that commit's tree is exported (``git archive``),
+its FMUs built by its own code, and both trees' whole runs alternate ``--repeat`` times (default
+2) in child processes: before / after per phase with ratios ("process" also counts the
+interpreter's start and the imports).
 
 Default scenario: ssp/scenarios/square_rotor2_loss.json (square course, rotor 2 lost at 3 s,
 20 s at 1 ms). Every engine records every output at every step (our master's Recorder,
@@ -33,8 +43,65 @@ from quadfdi.orchestrator.libcosim_reference import LibcosimRun, assemble_system
 from quadfdi.orchestrator.run import run_scenario
 from quadfdi.orchestrator.scenario import load_scenario
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import baseline  # noqa: E402  (benchmarks/baseline.py)
+
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT / "ssp" / "scenarios" / "square_rotor2_loss.json"
+
+# one whole run, timed by phase (run inside a child process under either tree)
+_WHOLE = """
+import json, sys, time
+import quadfdi.orchestrator.run as R
+import quadfdi.orchestrator.plots as P
+acc = {{"prepare": 0.0, "csv": 0.0, "plots": 0.0}}
+def timed(mod, name, key):
+    f = getattr(mod, name)
+    def g(*a, **k):
+        t = time.perf_counter()
+        try:
+            return f(*a, **k)
+        finally:
+            acc[key] += time.perf_counter() - t
+    setattr(mod, name, g)
+timed(R, "prepare_fmus", "prepare"); timed(R, "write_csv", "csv"); timed(P, "write_plots", "plots")
+t0 = time.perf_counter()
+r = R.run_scenario({scenario!r}, engine={engine!r}, out={out!r}, quiet=True, fmu_dir={fmu!r})
+acc.update(total=time.perf_counter() - t0, stepping=r["wall_time"], steps=r["steps"],
+           status=r["status"])
+print(json.dumps(acc))
+"""
+
+
+def whole_run(tree, scenario: Path, engine: str, fmu_dir: Path, out: Path) -> dict:
+    """One whole run in a child process under ``tree`` (None: this checkout), by phase, s."""
+    t0 = time.perf_counter()
+    got = baseline.child(tree, _WHOLE.format(scenario=str(scenario), engine=engine,
+                                             out=str(out), fmu=str(fmu_dir)))
+    got["process"] = time.perf_counter() - t0
+    return got
+
+
+def cut(scenario: Path, end: float | None, work: Path) -> Path:
+    """The scenario with ``end`` s (None: unchanged), as a file in ``work``."""
+    if end is None:
+        return scenario
+    data = json.loads(scenario.read_text())
+    data["end"] = end
+    data.setdefault("system", str(load_scenario(scenario).system_path))
+    path = work / f"{scenario.stem}_{end:g}s.json"
+    path.write_text(json.dumps(data))
+    return path
+
+
+_PHASES = ("prepare", "stepping", "csv", "plots", "total", "process")
+
+
+def print_whole(rows: dict) -> None:
+    print(f"{'whole run, s':<22}" + "".join(f"{p:>10}" for p in _PHASES) + f"{'total/stepping':>16}")
+    for name, r in rows.items():
+        print(f"{name:<22}" + "".join(f"{r[p]:10.2f}" for p in _PHASES)
+              + f"{r['total'] / r['stepping']:16.2f}")
 
 
 def master_run(scenario: Path, engine: str, fmu_dir: Path, out: Path) -> dict:
@@ -113,11 +180,17 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("scenario", nargs="?", default=str(DEFAULT))
     ap.add_argument("--fmu-dir", help="built FMUs (default: build them into a temporary folder)")
-    ap.add_argument("--profile-seconds", type=float, default=4.0)
+    ap.add_argument("--profile-seconds", type=float, default=4.0, help="0: no profile")
+    ap.add_argument("--end", type=float, default=None, help="flight length, s (default: the "
+                    "scenario's)")
+    ap.add_argument("--baseline", default=None, metavar="REF",
+                    help="also compare whole runs against this commit (e.g. main)")
+    ap.add_argument("--repeat", type=int, default=2, help="runs per tree with --baseline (2)")
+    ap.add_argument("--skip-libcosim", action="store_true", help="no libcosim run")
     args = ap.parse_args(argv)
-    scenario = Path(args.scenario).resolve()
-    sc = load_scenario(scenario)
     work = Path(tempfile.mkdtemp(prefix="quadfdi-bench-"))
+    scenario = cut(Path(args.scenario).resolve(), args.end, work)
+    sc = load_scenario(scenario)
     try:
         fmu_dir = Path(args.fmu_dir) if args.fmu_dir else work / "fmus"
         if not args.fmu_dir:
@@ -128,10 +201,12 @@ def main(argv=None) -> int:
               f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} before the runs")
         cos = master_run(scenario, "cosim", fmu_dir, work / "cosim")
         inp = master_run(scenario, "inprocess", fmu_dir, work / "inprocess")
-        lc = libcosim_run(scenario, system)
+        lc = None if args.skip_libcosim else libcosim_run(scenario, system)
         rows = [("our master, inprocess", inp["wall_time"], inp["steps"], inp["status"], None),
-                ("our master, cosim (fmpy)", cos["wall_time"], cos["steps"], cos["status"], None),
-                ("libcosim (libcosimpy)", lc["run"], lc["steps"], lc["status"], lc["load"])]
+                ("our master, cosim (fmpy)", cos["wall_time"], cos["steps"], cos["status"], None)]
+        if lc is not None:
+            rows.append(("libcosim (libcosimpy)", lc["run"], lc["steps"], lc["status"],
+                         lc["load"]))
         print(f"{'engine':<26}{'run s':>9}{'us/step':>10}{'x real time':>13}  status")
         for name, wall, steps, status, load in rows:
             sim = steps * sc.step_size
@@ -139,19 +214,55 @@ def main(argv=None) -> int:
             print(f"{name:<26}{wall:9.2f}{wall / max(steps, 1) * 1e6:10.0f}"
                   f"{sim / wall:13.2f}  {status} at {sim:g} s{extra}")
         per = {n: w / max(s, 1) for n, w, s, _, _ in rows}
-        c, i, l = (per["our master, cosim (fmpy)"], per["our master, inprocess"],
-                   per["libcosim (libcosimpy)"])
-        print(f"ratios per step: cosim / inprocess = {c / i:.2f}, libcosim / cosim = {l / c:.2f}, "
-              f"libcosim / inprocess = {l / i:.2f}")
+        c, i = per["our master, cosim (fmpy)"], per["our master, inprocess"]
+        text = f"ratios per step: cosim / inprocess = {c / i:.2f}"
+        if lc is not None:
+            lcs = per["libcosim (libcosimpy)"]
+            text += f", cosim / libcosim = {c / lcs:.2f}, libcosim / inprocess = {lcs / i:.2f}"
+        print(text)
         print(f"real-time factor of cosim: {cos['real_time_factor']:.2f} (simulated s per wall s)")
-        if lc["error"]:
+        if lc is not None and lc["error"]:
             print(f"libcosim did not finish: {lc['error']}")
             print(f"  libcosim extrapolated to {sc.end:g} s at its measured per-step cost: "
-                  f"{l * sc.n_steps:.2f} s")
-        print(profile_cosim(scenario, args.profile_seconds, fmu_dir, work), end="")
+                  f"{lcs * sc.n_steps:.2f} s")
+        whole = {f"{e} (this tree)": whole_run(None, scenario, e, fmu_dir, work / f"w-{e}")
+                 for e in ("inprocess", "cosim")}
+        print_whole(whole)
+        if args.profile_seconds > 0:
+            print(profile_cosim(scenario, args.profile_seconds, fmu_dir, work), end="")
+        if args.baseline:
+            compare(args.baseline, args.repeat, scenario, fmu_dir, work)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return 0
+
+
+def compare(ref: str, repeat: int, scenario: Path, fmu_dir: Path, work: Path) -> None:
+    """Whole runs of commit ``ref`` and of this tree, alternating, per engine: the best of
+    ``repeat`` of each, before / after per phase."""
+    tree = baseline.export(ref, work / "baseline")
+    base_fmus = baseline.fmus(tree, work / "baseline-fmus")
+    print(f"before = {ref} ({_describe(ref)}), after = this tree; best of {repeat} "
+          "alternating runs each, child processes")
+    for engine in ("inprocess", "cosim"):
+        runs: dict[str, list] = {"before": [], "after": []}
+        for k in range(repeat):
+            runs["before"].append(whole_run(tree, scenario, engine, base_fmus,
+                                            work / f"b-{engine}-{k}"))
+            runs["after"].append(whole_run(None, scenario, engine, fmu_dir,
+                                           work / f"a-{engine}-{k}"))
+        best = {w: {p: min(r[p] for r in rs) for p in _PHASES} for w, rs in runs.items()}
+        print_whole({f"{engine} before": best["before"], f"{engine} after": best["after"]})
+        print(f"{engine} after / before: " + ", ".join(
+            f"{p} {best['after'][p] / best['before'][p]:.2f}" for p in _PHASES
+            if best["before"][p] > 0))
+
+
+def _describe(ref: str) -> str:
+    import subprocess
+
+    return subprocess.run(["git", "-C", str(ROOT), "log", "-1", "--format=%h %s", ref],
+                          capture_output=True, text=True).stdout.strip()[:70]
 
 
 if __name__ == "__main__":

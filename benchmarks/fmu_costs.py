@@ -1,13 +1,31 @@
-"""Each FMU's size, instantiation time and the cost of one doStep, measured side by side.
+"""What one 1 ms step of each component costs: in-process, in its FMU, and for a minimal FMU of
+the same interface; and what fmpy + pythonfmu charge per FMI call and per value. All measured
+side by side in this run.
 
-    .venv/bin/python benchmarks/fmu_costs.py [FMU_DIR]
+    .venv/bin/python benchmarks/fmu_costs.py [FMU_DIR] [--steps N]
 
-For every FMU (default: build/fmus, built when missing or stale): the file size; the time to load,
-instantiate and initialize it (fmpy, through the master's FmuSlave); and per 1 ms step the cost of
-set inputs + fmi2DoStep + get outputs, next to the same component stepped in-process, with the
-ratio. The plant is fed hover thrust so it stays in the air.
+For every FMU (default: build/fmus, built when missing or stale) the table gives, in us per step:
+
+* ``in-process``: the component object stepped through the in-process slave (set inputs, step,
+  get outputs), as the in-process engine does;
+* ``FMU``: the same through its FMU (fmpy, the master's FmuSlave): set inputs, fmi2DoStep, get
+  outputs;
+* ``reference``: a minimal straight-line pythonfmu FMU with as many Real inputs and outputs
+  (each a plain attribute, ``do_step`` empty), built into a temporary folder by ``pythonfmu
+  build``: the floor of any pythonfmu FMU of that interface;
+* ``transfer``: FMU - in-process, what running the component as an FMU adds.
+
+Then the per-call and per-value costs of fmi2GetReal / fmi2SetReal through fmpy's raw functions
+and preallocated ctypes arrays, on the largest reference FMU: one call with one value, one with
+all values. The plant is fed hover thrust so it stays in the air.
 """
+from __future__ import annotations
+
+import argparse
+import ctypes
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -16,31 +34,93 @@ from quadfdi.fmus.build import FMU_NAMES, default_fmu_dir, ensure_fmus
 from quadfdi.orchestrator.slaves import InProcessSlave
 from quadfdi.orchestrator.slaves.fmu import FmuSlave
 
-N = 3000
 DT = 1e-3
 
+_REFERENCE = '''from pythonfmu import Fmi2Causality, Fmi2Slave, Real
 
-def drive(slave, inputs):
+
+class {cls}(Fmi2Slave):
+    """{n_in} Real inputs, {n_out} Real outputs, an empty step: the least a pythonfmu FMU does."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        for i in range({n_in}):
+            setattr(self, f"u{{i}}", 0.0)
+            self.register_variable(Real(f"u{{i}}", causality=Fmi2Causality.input))
+        for j in range({n_out}):
+            setattr(self, f"y{{j}}", 0.0)
+            self.register_variable(Real(f"y{{j}}", causality=Fmi2Causality.output))
+
+    def do_step(self, current_time, step_size):
+        return True
+'''
+
+
+def reference_fmu(n_in: int, n_out: int, folder: Path) -> Path:
+    """Build (once per size) the minimal FMU with ``n_in`` inputs and ``n_out`` outputs."""
+    cls = f"Ref{n_in}x{n_out}"
+    fmu = folder / f"{cls}.fmu"
+    if not fmu.exists():
+        script = folder / f"{cls}.py"
+        script.write_text(_REFERENCE.format(cls=cls, n_in=n_in, n_out=n_out))
+        subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d",
+                        str(folder)], check=True, capture_output=True, cwd=folder)
+    return fmu
+
+
+def drive(slave, inputs, n: int) -> float:
+    """us per step of set inputs + do_step + get outputs, after initialization."""
     idx = list(range(len(slave.input_names)))
-    slave.setup(0.0, N * DT)
+    slave.setup(0.0, n * DT)
     slave.set_inputs(idx, inputs)
     slave.enter_initialization()
     slave.exit_initialization()
     t0 = time.perf_counter()
-    for k in range(N):
+    for k in range(n):
         slave.set_inputs(idx, inputs)
         slave.do_step(k * DT, DT)
         slave.get_all_outputs()
-    return (time.perf_counter() - t0) / N
+    return (time.perf_counter() - t0) / n * 1e6
 
 
-def main(argv):
-    folder = Path(argv[1]) if len(argv) > 1 else default_fmu_dir()
+def call_costs(path: Path, n: int) -> dict:
+    """us per fmi2GetReal / fmi2SetReal call with one value and with all of them."""
+    s = FmuSlave("ref", path)
+    try:
+        s.setup(0.0, 1.0)
+        s.enter_initialization()
+        s.exit_initialization()
+        f, c = s._raw, s._fmu.component
+        out = {}
+        for what, vrs, call in (("get", s._out_batches[0][2], f["fmi2GetReal"]),
+                                ("set", (ctypes.c_uint * len(s._in_vr))(*s._in_vr),
+                                 f["fmi2SetReal"])):
+            for size in (1, len(vrs)):
+                vr = (ctypes.c_uint * size)(*vrs[:size])
+                val = (ctypes.c_double * size)()
+                t0 = time.perf_counter()
+                for _ in range(n):
+                    call(c, vr, size, val)
+                out[(what, size)] = (time.perf_counter() - t0) / n * 1e6
+        return out
+    finally:
+        s.terminate()
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("fmu_dir", nargs="?", default=None)
+    ap.add_argument("--steps", type=int, default=3000, help="steps per measurement (3000)")
+    args = ap.parse_args(argv)
+    folder = Path(args.fmu_dir) if args.fmu_dir else default_fmu_dir()
     ensure_fmus(folder)
-    print(f"{'FMU':<11} {'size KiB':>8} {'instantiate ms':>14} {'FMU step us':>11} "
-          f"{'in-process us':>13} {'ratio':>6}")
+    n = args.steps
+    work = Path(tempfile.mkdtemp(prefix="quadfdi-ref-"))
+    print(f"us per {DT * 1e3:g} ms step (set inputs + step + get outputs), {n} steps each")
+    print(f"{'component':<11}{'in/out':>7}{'in-process':>11}{'FMU':>8}{'reference':>10}"
+          f"{'transfer':>9}{'FMU/in-proc':>12}")
+    largest = (0, 0)
     for name in FMU_NAMES:
-        path = folder / f"{name}.fmu"
         cls = component_class(name)
         inputs = [v.start for v in cls.INPUTS]
         if name == "plant":
@@ -49,22 +129,33 @@ def main(argv):
             inputs[5] = -2.0  # measured altitude at the hover point
         if name == "controller":
             inputs[14] = -2.0
-        t0 = time.perf_counter()
-        fmu = FmuSlave(name, path)
-        fmu.setup(0.0, 1.0)
-        fmu.enter_initialization()
-        fmu.exit_initialization()
-        t_inst = time.perf_counter() - t0
-        fmu.terminate()
-        fmu = FmuSlave(name, path)
+        size = (len(cls.INPUTS), len(cls.OUTPUTS))
+        largest = max(largest, size, key=sum)
+        fmu = FmuSlave(name, folder / f"{name}.fmu")
         try:
-            t_fmu = drive(fmu, inputs)
+            t_fmu = drive(fmu, inputs, n)
         finally:
             fmu.terminate()
-        t_in = drive(InProcessSlave(name, cls), inputs)
-        print(f"{name:<11} {path.stat().st_size / 1024:8.0f} {t_inst * 1e3:14.1f} "
-              f"{t_fmu * 1e6:11.1f} {t_in * 1e6:13.1f} {t_fmu / t_in:6.2f}")
+        t_in = drive(InProcessSlave(name, cls), inputs, n)
+        ref = FmuSlave("ref", reference_fmu(*size, work))
+        try:
+            t_ref = drive(ref, [0.0] * size[0], n)
+        finally:
+            ref.terminate()
+        print(f"{name:<11}{f'{size[0]}/{size[1]}':>7}{t_in:11.1f}{t_fmu:8.1f}{t_ref:10.1f}"
+              f"{t_fmu - t_in:9.1f}{t_fmu / t_in:12.2f}")
+    costs = call_costs(reference_fmu(*largest, work), 20 * n)
+    n_out, n_in = largest[1], largest[0]
+    g1, gn = costs[("get", 1)], costs[("get", n_out)]
+    s1, sn = costs[("set", 1)], costs[("set", n_in)]
+    print(f"fmi2GetReal (fmpy raw call, pythonfmu): {g1:.2f} us with 1 value, {gn:.2f} us with "
+          f"{n_out}: {g1 - (gn - g1) / (n_out - 1):.2f} us per call + "
+          f"{(gn - g1) / (n_out - 1) * 1e3:.0f} ns per value")
+    print(f"fmi2SetReal (fmpy raw call, pythonfmu): {s1:.2f} us with 1 value, {sn:.2f} us with "
+          f"{n_in}: {s1 - (sn - s1) / max(n_in - 1, 1):.2f} us per call + "
+          f"{(sn - s1) / max(n_in - 1, 1) * 1e3:.0f} ns per value")
+    return 0
 
 
 if __name__ == "__main__":
-    main(sys.argv)
+    sys.exit(main())
