@@ -250,6 +250,14 @@ def _sparse(m) -> tuple:
     return tuple((i, j, v) for i, row in enumerate(m) for j, v in enumerate(row) if v != 0.0)
 
 
+def _rows(triples) -> tuple:
+    """(row, ((col, value), ...)) per row of (row, col, value) triples, in their order."""
+    rows: dict[int, list] = {}
+    for i, j, v in triples:
+        rows.setdefault(i, []).append((j, v))
+    return tuple((i, tuple(r)) for i, r in rows.items())
+
+
 class FaultDetector(Component):
     """See the module docstring. Inputs at t (state, commands) update the observers to t + dt."""
 
@@ -274,6 +282,7 @@ class FaultDetector(Component):
         self._Ls = _sparse(p.L)
         # only the rate rows of Xi x_bar enter eq. (42): B(x) Lambda has no angle/position rows
         self._Xis = tuple(e for e in _sparse(p.Xi) if e[0] >= 6)
+        self._L_rows, self._Xi_rows = _rows(self._Ls), _rows(self._Xis)
         self._rotor_k = tuple((ROLL_SIGN[i] * p.l_w / p.J_x, PITCH_SIGN[i] * p.l_l / p.J_y,
                                YAW_SIGN[i] * p.mu / p.J_z) for i in range(4))
         self._mon = tuple(i for i in range(12) if p.monitor[i])
@@ -323,8 +332,11 @@ class FaultDetector(Component):
         """One update of an observer: model derivative plus L (y - y_hat), second order in dt."""
         e = [a - b for a, b in zip(x, xh)]
         d = list(dxm)
-        for i, j, v in self._Ls:
-            d[i] += v * e[j]
+        for i, row in self._L_rows:  # d += L e, each row summed in column order
+            acc = d[i]
+            for j, v in row:
+                acc += v * e[j]
+            d[i] = acc
         h2 = 0.5 * dt * dt
         return ([xh[k] + dt * d[k] + h2 * d[k + 6] for k in range(6)]
                 + [xh[k] + dt * d[k] for k in range(6, 12)])
@@ -374,8 +386,11 @@ class FaultDetector(Component):
         # H (s_x l_w / J_x, s_y l_l / J_y, sigma mu / J_z) on the Euler rows, -z/m on velocity
         xbar = [a - b for a, b in zip(x, self.xh2)]
         xi = [0.0] * 12
-        for i, j, v in self._Xis:
-            xi[i] += v * xbar[j]
+        for i, row in self._Xi_rows:
+            acc = 0.0
+            for j, v in row:
+                acc += v * xbar[j]
+            xi[i] = acc
         g0 = xi[6]
         g1 = sp * tt * xi[6] + cp * xi[7] + sp / ct * xi[8]
         g2 = cp * tt * xi[6] - sp * xi[7] + cp / ct * xi[8]
