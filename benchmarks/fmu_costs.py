@@ -16,8 +16,8 @@ For every FMU (default: build/fmus, built when missing or stale) the table gives
 * ``transfer``: FMU - in-process, what running the component as an FMU adds.
 
 Then the per-call and per-value costs of fmi2GetReal / fmi2SetReal through fmpy's raw functions
-and preallocated ctypes arrays, on the largest reference FMU: one call with one value, one with
-all values. The plant is fed hover thrust so it stays in the air.
+and preallocated ctypes arrays (one call with one value, one with all the Real ones), on the
+largest reference FMU and on the detector's FMU (our adapter, while stepping). The plant is fed hover thrust so it stays in the air.
 """
 from __future__ import annotations
 
@@ -144,16 +144,18 @@ def main(argv=None) -> int:
             ref.terminate()
         print(f"{name:<11}{f'{size[0]}/{size[1]}':>7}{t_in:11.1f}{t_fmu:8.1f}{t_ref:10.1f}"
               f"{t_fmu - t_in:9.1f}{t_fmu / t_in:12.2f}")
-    costs = call_costs(reference_fmu(*largest, work), 20 * n)
-    n_out, n_in = largest[1], largest[0]
-    g1, gn = costs[("get", 1)], costs[("get", n_out)]
-    s1, sn = costs[("set", 1)], costs[("set", n_in)]
-    print(f"fmi2GetReal (fmpy raw call, pythonfmu): {g1:.2f} us with 1 value, {gn:.2f} us with "
-          f"{n_out}: {g1 - (gn - g1) / (n_out - 1):.2f} us per call + "
-          f"{(gn - g1) / (n_out - 1) * 1e3:.0f} ns per value")
-    print(f"fmi2SetReal (fmpy raw call, pythonfmu): {s1:.2f} us with 1 value, {sn:.2f} us with "
-          f"{n_in}: {s1 - (sn - s1) / max(n_in - 1, 1):.2f} us per call + "
-          f"{(sn - s1) / max(n_in - 1, 1) * 1e3:.0f} ns per value")
+    for label, path, (n_in, n_out) in (
+            ("minimal reference FMU", reference_fmu(*largest, work), largest),
+            ("detector FMU (our adapter)", folder / "detector.fmu",
+             (16, 44))):
+        costs = call_costs(path, 20 * n)
+        g1, gn = costs[("get", 1)], costs[("get", n_out)]
+        s1, sn = costs[("set", 1)], costs[("set", n_in)]
+        print(f"{label}: fmi2GetReal {g1:.2f} us with 1 value, {gn:.2f} us with {n_out} = "
+              f"{g1 - (gn - g1) / (n_out - 1):.2f} us per call + "
+              f"{(gn - g1) / (n_out - 1) * 1e3:.0f} ns per value; fmi2SetReal {s1:.2f} us with "
+              f"1, {sn:.2f} us with {n_in} = {s1 - (sn - s1) / (n_in - 1):.2f} us per call + "
+              f"{(sn - s1) / (n_in - 1) * 1e3:.0f} ns per value")
     return 0
 
 
