@@ -136,9 +136,9 @@ def _group(filename: str) -> str:
         return f"FMU {m.group(1)} (model and FMU wrapper code)"
     if "pythonfmu" in filename:
         return "pythonfmu glue"
-    for part in ("fmu_slave.py", "master.py", "observers.py"):
+    for part in ("slaves/fmu.py", "master.py", "observers/recorder.py", "fmus/build.py"):
         if filename.endswith(part):
-            return f"orchestrator/{part}"
+            return f"orchestrator/{part}" if part != "fmus/build.py" else part
     if "fmpy" in filename:
         return "fmpy"
     return "other (builtins, ...)"

@@ -100,6 +100,14 @@ def _components_dir() -> Path:
 # --- what an FMU ships ------------------------------------------------------------------------
 def _imports(text: str, where: str) -> tuple[set[str], set[str]]:
     """(top-level absolute imports, sibling modules imported relatively) anywhere in ``text``."""
+    absolute, relative = _parsed_imports(text, where)
+    return set(absolute), set(relative)
+
+
+@functools.lru_cache(maxsize=256)
+def _parsed_imports(text: str, where: str) -> tuple[frozenset, frozenset]:
+    """:func:`_imports` of one text, parsed once per process: a staleness check reads the same
+    component modules for each of the six FMUs."""
     absolute, relative = set(), set()
     for node in ast.walk(ast.parse(text, where)):
         if isinstance(node, ast.Import):
@@ -111,7 +119,7 @@ def _imports(text: str, where: str) -> tuple[set[str], set[str]]:
                 relative.add(node.module.split(".")[0])
             else:
                 relative.update(a.name for a in node.names)
-    return absolute, relative
+    return frozenset(absolute), frozenset(relative)
 
 
 @functools.lru_cache(maxsize=1)
@@ -144,6 +152,8 @@ def _third_party(name: str, wrapper: str) -> list[str]:
         found |= absolute
         todo.extend(relative)
     found -= set(sys.stdlib_module_names) | {"__future__", "pythonfmu"}
+    if not found:  # the usual case: no distribution to name, so none to look up
+        return []
     dists, specs = _distributions()
     lines = []
     for top in sorted(found):

@@ -143,6 +143,16 @@ def test_csv_values_read_back_bit_for_bit(tmp_path):
     assert math.copysign(1.0, rec.column("a.x")[1]) == -1.0
 
 
+def test_recorder_names_an_output_that_is_no_number():
+    rec = Recorder()
+    rec.start(INFO)
+    outs = _outputs(0)
+    outs[1][2] = "high"
+    with pytest.raises(TypeError, match=r"trajectory.pos_ref\[3\] = 'high' at step 0 is not "
+                       "allowed: a number"):
+        rec.observe(0, 0.0, outs)
+
+
 def test_progress_bar_draws_and_ends_the_line():
     import io
 

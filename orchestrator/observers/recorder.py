@@ -57,7 +57,7 @@ class Recorder(Observer):
             self.names = list(self.variables)
             self.types = [info.output_types[s][j] for s, j in sel]
             kinds = [self.types]
-        # one block per slave (every output) or one for the selection: (array, first column)
+        # one block per slave (every output) or one for the selection; name -> (block, column)
         self._blocks = []
         self._where: dict[str, tuple[int, int]] = {}
         col = 0
@@ -80,12 +80,27 @@ class Recorder(Observer):
     def _store(self, k: int, outputs: Sequence[list]) -> None:
         r = self._n
         self._ks[r] = k
-        if self._sel is None:
-            for block, out in zip(self._blocks, outputs):
-                block[r] = out
-        else:
-            self._blocks[0][r] = [outputs[s][j] for s, j in self._sel]
+        try:
+            if self._sel is None:
+                for block, out in zip(self._blocks, outputs):
+                    block[r] = out
+            else:
+                self._blocks[0][r] = [outputs[s][j] for s, j in self._sel]
+        except (TypeError, ValueError):
+            raise TypeError(self._not_a_number(k, outputs)) from None
         self._n = r + 1
+
+    def _not_a_number(self, k: int, outputs: Sequence[list]) -> str:
+        """What a row that numpy refused holds: the first value that is no number."""
+        where = [(s, j) for s in range(len(outputs)) for j in range(len(outputs[s]))] \
+            if self._sel is None else self._sel
+        for s, j in where:
+            value, kind = outputs[s][j], self.info.output_types[s][j]
+            if kind != "String" and not isinstance(value, (int, float)):
+                return (f"recorder: output {self.info.slave_names[s]}."
+                        f"{self.info.output_names[s][j]} = {value!r} at step {k} is not "
+                        f"allowed: a number (an FMI {kind})")
+        return f"recorder: the outputs at step {k} cannot be stored"
 
     def finish(self, result: RunResult) -> None:
         if self._last is not None:  # the run ended between two recorded steps
