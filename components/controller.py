@@ -72,6 +72,9 @@ class ControllerParams(ModelParams):
                               lo_open=True)
     rho_red: float = param(80.0, "rad/s2", "reduced attitude: switching gain", 0.0)
     eps_red: float = param(1.0, "rad/s", "reduced attitude: sigmoid width", 0.0, lo_open=True)
+    latency_comp: int = param(0, "", "fault mode: sensor latency the two-rotor law predicts its "
+                              "state over (a 40 rad/s spin turns the body 0.4 rad in 10 ms), "
+                              "communication steps", 0, 1000, type="Integer")
     recover: float = param(0.5, "1", "fault mode: an isolated rotor stays isolated while its "
                            "estimate is at or above this, even when the detector's decision "
                            "clears (as Table 1 clears a partial loss)", 0.0, 1.0)
@@ -143,6 +146,24 @@ def _axis_in_body(phi, theta, psi, bx, by, bz):
     return (cs * ct * bx + ss * ct * by - st * bz,
             (cs * st * sp - ss * cp) * bx + (ss * st * sp + cs * cp) * by + ct * sp * bz,
             (cs * st * cp + ss * sp) * bx + (ss * st * cp - cs * sp) * by + ct * cp * bz)
+
+
+def _predict(na, nb, wa, wb, t_a, t_b, r, h, jx, jy, jz, tau):
+    """(n_a, n_b, omega_a, omega_b) ``tau`` seconds ahead by the model the fault-mode gains are
+    designed on, with r, the coupling c = (J_z - J_t) r + h and the torques held: in complex form
+    w = omega_a + i omega_b, w_dot = i (c / J_t) w + T / J_t, and m = n_a + i n_b,
+    m_dot = -i r m + i w (the rate taken as the mean of its two ends)."""
+    jt = 0.5 * (jx + jy)
+    th = ((jz - jt) * r + h) / jt * tau
+    rot = complex(math.cos(th), math.sin(th))
+    w0 = complex(wa, wb)
+    tq = complex(t_a, t_b) * (tau / jt)
+    w1 = rot * w0 + (tq if abs(th) < 1e-9 else (rot - 1.0) / complex(0.0, th) * tq)
+    ph = -r * tau
+    spin = complex(math.cos(ph), math.sin(ph))
+    kern = tau if abs(ph) < 1e-9 else (1.0 - spin) / complex(0.0, r)
+    m1 = spin * complex(na, nb) + 1j * 0.5 * (w0 + w1) * kern
+    return m1.real, m1.imag, w1.real, w1.imag
 
 
 def _interp_row(table, r: float):
@@ -424,7 +445,7 @@ class Controller(Component):
                 t_a = arm_o * (fm[o] - eff * fm[mode - 1])  # it sits opposite o: arm -arm_o
                 tau_b, tau_a = self._fault_lqr(mode, phi, theta, psi, bx, by, bz, pr, qr, rr,
                                                b1, b2, arm * (fm[p1] - fm[p2]), t_a,
-                                               mode_in > 4)
+                                               mode_in > 4, h_rot)
                 f = [0.0, 0.0, 0.0, 0.0]
                 if mode_in > 4:
                     # the torque about a from the isolated rotor (on what is left of it) or
@@ -476,7 +497,7 @@ class Controller(Component):
         return (p.J_x * wdx + gx + p.drag_p * pr, p.J_y * wdy + gy + p.drag_q * qr)
 
     def _fault_lqr(self, mode, phi, theta, psi, bx, by, bz, pr, qr, rr, b1, b2, t_b, t_a,
-                   degraded=False):
+                   degraded=False, h_rot=0.0):
         """Two-rotor attitude law: the LQR of ``orchestrator/design.fault_model`` on (n_a, n_b,
         omega_a, omega_b, T_b, T_a), scheduled on the measured yaw rate; T_b and T_a are the
         torques of the pair and of the opposite rotor as the motor model has them; returns the
@@ -490,6 +511,10 @@ class Controller(Component):
         nx, ny, _ = _axis_in_body(phi, theta, psi, bx, by, bz)
         na, nb = b2 * nx - b1 * ny, b1 * nx + b2 * ny
         wa, wb = b2 * pr - b1 * qr, b1 * pr + b2 * qr
+        p = self.params
+        if p.latency_comp > 0 and self._dt > 0.0:
+            na, nb, wa, wb = _predict(na, nb, wa, wb, t_a, t_b, rr, h_rot, p.J_x, p.J_y, p.J_z,
+                                      p.latency_comp * self._dt)
         table = (DEGRADED_GAINS if degraded else FAULT_GAINS)[YAW_SIGN[mode - 1]]
         k = _interp_row(table, rr)
         u_b = -(k[1] * na + k[2] * nb + k[3] * wa + k[4] * wb + k[5] * t_b + k[6] * t_a)

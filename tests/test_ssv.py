@@ -5,6 +5,7 @@ and applying the bindings leaves every run's parameters unchanged; bound values 
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
@@ -57,11 +58,37 @@ def test_every_detector_profile_carries_its_designed_gains():
         assert values["noise_gain[7,1]"] == gains["noise_gain"][6][0]
 
 
-def test_design_rewrites_the_gains_module_it_read(tmp_path):
-    from quadfdi.components import detector_gains
-    from quadfdi.orchestrator.design import gains_text
+def _same_numbers(a, b, path="") -> None:
+    """Equal structure and numbers equal to the last few bits: the gains come from LAPACK, whose
+    last digits move between numpy/scipy builds."""
+    if isinstance(a, dict):
+        assert a.keys() == b.keys(), path
+        for k in a:
+            _same_numbers(a[k], b[k], f"{path}[{k!r}]")
+    elif isinstance(a, (tuple, list)):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b)):
+            _same_numbers(x, y, f"{path}[{i}]")
+    elif isinstance(a, float):
+        assert math.isclose(a, b, rel_tol=1e-8, abs_tol=1e-10), (path, a, b)
+    else:
+        assert a == b, path
 
-    assert gains_text() == Path(detector_gains.__file__).read_text()
+
+def _module_values(text: str) -> dict:
+    ns: dict = {}
+    exec(compile(text, "<gains>", "exec"), ns)
+    return {k: v for k, v in ns.items() if k.isupper()}
+
+
+def test_design_rewrites_the_gains_module_it_read(tmp_path):
+    from quadfdi.components import controller_gains, detector_gains
+    from quadfdi.orchestrator.design import fault_gains_text, gains_text
+
+    _same_numbers(_module_values(gains_text()),
+                  _module_values(Path(detector_gains.__file__).read_text()))
+    _same_numbers(_module_values(fault_gains_text()),
+                  _module_values(Path(controller_gains.__file__).read_text()))
 
 
 @pytest.mark.parametrize("path", sorted(DEFAULT_SYSTEM.glob("*.ssv")), ids=lambda p: p.name)
