@@ -116,11 +116,11 @@ _IN = (state_vars("measured")
        + vector("vel_ref", 3, "m/s", "reference velocity, NED component {i}")
        + vector("acc_ref", 3, "m/s2", "reference acceleration, NED component {i}")
        + (Var("yaw_ref", "rad", "reference yaw angle"),
-          Var("fault", "", "fault decision of the detector (1 = fault)", "Integer", 0),
-          Var("rotor", "", "rotor isolated by the detector (0 none, 1..4)", "Integer", 0))
+          Var("fault", "", "fault decision of the detector (1 = fault)", "Integer", 0, 0, 1),
+          Var("rotor", "", "rotor isolated by the detector (0 none, 1..4)", "Integer", 0, 0, 4))
        + vector("alpha_hat", 4, "1", "the detector's estimated loss of effectiveness of rotor "
                 "{i} (left at 1 when not connected: an isolated rotor is then given up)",
-                start=1.0))
+                start=1.0, lo=0.0, hi=1.0))
 _OUT = (vector("thrust_cmd", 4, "N", "thrust command of rotor {i}")
         + (Var("mode", "", "0 normal; 1..4 fault mode with that rotor given up; 5..8 fault mode "
                "with rotor mode - 4 flown on its estimated effectiveness", "Integer", 0),)
@@ -200,13 +200,18 @@ class Controller(Component):
     # and pitch come from the outer loop's force (eqs. 11-19), its tilt limit from the mode
     INITIAL_DEPENDENCIES = {
         "thrust_cmd": ("*",),
-        "mode": ("fault", "rotor", "alpha_hat"),
+        "mode": ("fault", "rotor", "alpha_hat", "fault_law", "give_up", "recover"),
         "eta_des": ("pos", "vel", "pos_ref", "vel_ref", "acc_ref", "eta[3]", "fault", "rotor",
                     "mass", "g", "drag_x", "drag_y", "drag_z", "lambda_xy", "lambda_z",
                     "rho_xy", "rho_z", "eps_xy", "eps_z", "ki_xy", "ki_z", "int_max_pos",
-                    "tilt_max", "tilt_max_fault"),
-        "eta_des[3]": ("yaw_ref", "eta[3]", "fault", "rotor", "alpha_hat"),
+                    "tilt_max", "tilt_max_fault", "alpha_hat", "fault_law", "recover"),
+        "eta_des[3]": ("yaw_ref", "eta[3]", "fault", "rotor", "alpha_hat", "fault_law",
+                       "recover"),
     }
+
+    #: inputs that move the outputs only in a given fault mode (alpha_hat[k] with rotor k
+    #: isolated, and then only the rotors that push about its diagonal)
+    CONDITIONAL_INPUTS = ("alpha_hat",)
 
     @classmethod
     def default_params(cls) -> ControllerParams:
@@ -555,7 +560,8 @@ class Controller(Component):
     def get_state(self) -> dict:
         return {"mode": self.mode, "given_up": self.given_up, "held": self.held, "alpha_f": self.alpha_f, "integ": list(self.integ), "u": list(self.u),
                 "y": list(self.y), "est": self.est, "rates": self.rates,
-                "motors": list(self.motors), "att_ref": self.att_ref, "dt": self._dt}
+                "motors": list(self.motors), "att_ref": self.att_ref, "dt": self._dt,
+                "acc": self.acc}
 
     def set_state(self, state: dict) -> None:
         self.mode = int(state["mode"])
@@ -573,3 +579,4 @@ class Controller(Component):
                                                                    for v in state["att_ref"])
         self._att_next = self.att_ref
         self._dt = float(state["dt"])
+        self.acc = None if state["acc"] is None else [float(v) for v in state["acc"]]

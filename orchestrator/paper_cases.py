@@ -42,6 +42,7 @@ CASES = (
     ("hover 1 m, loss rotor 2", "hover_1m_rotor2_loss.json"),
     ("hover 1 m, loss rotor 3", "hover_1m_rotor3_loss.json"),
     ("hover 1 m, loss rotor 4", "hover_1m_rotor4_loss.json"),
+    ("hover 1 m, 2, by hand 50 ms", "hover_1m_rotor2_loss_engaged_50ms.json"),
 )
 
 
@@ -75,7 +76,7 @@ def run_cases(engine: str = "inprocess", workers: int = 2, cases=CASES) -> dict[
 
 
 def format_table(results: dict[str, dict]) -> str:
-    head = (f"{'case':<23} {'status':<9} {'delay ms':>8} {'rotor':>5} {'alarms':>6} "
+    head = (f"{'case':<27} {'status':<9} {'delay ms':>8} {'rotor':>5} {'alarms':>6} "
             f"{'last off s':>10} {'rms m':>7} {'max m':>7} {'after m':>7} {'final m':>8} "
             f"{'spin rad/s':>10} {'alt loss m':>10}")
     lines = [head, "-" * len(head)]
@@ -87,7 +88,7 @@ def format_table(results: dict[str, dict]) -> str:
         spin = (s.get("spin_rate") or {}).get("mean_last_2s")
         drop = (s.get("altitude") or {}).get("loss_after_fault")
         lines.append(
-            f"{name:<23} {s['status']:<9} {fmt(det.get('delay') and det['delay'] * 1e3, '.0f'):>8} "
+            f"{name:<27} {s['status']:<9} {fmt(det.get('delay') and det['delay'] * 1e3, '.0f'):>8} "
             f"{det.get('rotor', '-')!s:>5} {len(alarms):>6} "
             f"{('on' if alarms and last is None else fmt(last, '.2f')):>10} "
             f"{fmt(tr.get('rms')):>7} {fmt(tr.get('max')):>7} {fmt(tr.get('max_after_fault')):>7} "

@@ -378,7 +378,7 @@ def test_one_and_two_workers_give_the_same_table(local_runs):
     for cid, rotor in (("c0001", 1), ("c0003", 2)):
         assert by[cid]["detected"] == 1 and by[cid]["detection_rotor"] == rotor
         assert 0 < by[cid]["detection_delay"] < 0.05 and by[cid]["isolation_correct"] == 1
-        assert by[cid]["tracking_max_after_fault"] > 0.5 and by[cid]["false_alarm_time"] == 0
+        assert by[cid]["tracking_max_after_fault"] > 0.1 and by[cid]["false_alarm_time"] == 0
     assert by["c0000"]["detected"] == 0 and by["c0000"]["detection_delay"] is None
     # the sharp 2 N gusts raise alarms in the fault-free flights
     assert by["c0004"]["detected"] is None and by["c0004"]["false_alarm_time"] > 0

@@ -103,11 +103,15 @@ def test_fault_mode_gives_up_the_isolated_rotor(law):
     c.u[IDX["pos[3]"]] = c.u[IDX["pos_ref[3]"]] = -2.0
     c.u[IDX["fault"]] = 1
     c.u[IDX["rotor"]] = 3
-    c.step(0.0, 1e-3)
+    # (law 2 answers the opposite rotor's torque as its motor model winds it down first)
+    for k in range(1 if law < 2 else 500):
+        c.step(k * 1e-3, 1e-3)
     assert c.get("mode") == 3
     assert c.get("thrust_cmd[3]") == 0.0
     assert sum(c.y[0:4]) == pytest.approx(HUMMINGBIRD.mass * HUMMINGBIRD.g, rel=1e-9)
-    # a decision without an isolated rotor keeps the normal mode
+    # a decision without an isolated rotor keeps the normal mode (law 2: once the rotor's
+    # estimate says it is healthy)
+    c.u[IDX["alpha_hat[3]"]] = 0.0
     c.u[IDX["rotor"]] = 0
     c.step(1e-3, 1e-3)
     assert c.get("mode") == 0
@@ -131,7 +135,8 @@ def test_two_rotor_flight_flies_the_other_diagonal():
             assert c.get(f"thrust_cmd[{rotor}]") == 0.0
             assert c.get(f"thrust_cmd[{opposite}]") == 0.0
             pair = [c.get(f"thrust_cmd[{i}]") for i in (1, 2, 3, 4) if i not in (rotor, opposite)]
-            assert sum(pair) == pytest.approx(HUMMINGBIRD.mass * HUMMINGBIRD.g, rel=1e-9)
+            assert sum(pair) <= HUMMINGBIRD.mass * HUMMINGBIRD.g * (1.0 + 1e-9)
+        assert sum(pair) == pytest.approx(HUMMINGBIRD.mass * HUMMINGBIRD.g, rel=1e-9)
         assert pair[0] == pytest.approx(pair[1], abs=1e-6)
     # the pair's torque axis is perpendicular to its diagonal; the differential comes first
     axes = pair_axes(0.12, 0.12)
@@ -144,7 +149,8 @@ def test_two_rotor_flight_flies_the_other_diagonal():
 def test_a_rotor_with_effectiveness_left_keeps_flying():
     """fault_law 2 with the detector's estimate: below give_up the isolated rotor is flown on
     what is left of it (mode 4 + rotor), at or above it given up; once the low-passed estimate
-    is there, for good."""
+    is there, for good; a decision that clears keeps the rotor isolated while the estimate is at
+    or above recover."""
     c = Controller()
     c.u[IDX["pos[3]"]] = c.u[IDX["pos_ref[3]"]] = -2.0
     c.u[IDX["fault"]], c.u[IDX["rotor"]] = 1, 2
@@ -161,9 +167,12 @@ def test_a_rotor_with_effectiveness_left_keeps_flying():
     c.u[IDX["alpha_hat[2]"]] = 0.5  # a frozen estimate no longer brings it back
     c.step(0.6, 1e-3)
     assert c.get("mode") == 2
-    c.u[IDX["fault"]] = 0  # the decision cleared: normal mode, nothing given up
+    c.u[IDX["fault"]] = 0  # the decision cleared, the estimate still says damaged: held
     c.step(0.601, 1e-3)
-    assert c.get("mode") == 0 and c.given_up == 0
+    assert c.get("mode") == 2
+    c.u[IDX["alpha_hat[2]"]] = 0.2  # and below recover: normal mode, nothing given up
+    c.step(0.602, 1e-3)
+    assert c.get("mode") == 0 and c.given_up == 0 and c.held == 0
 
 
 def test_reference_acceleration_is_low_passed():

@@ -81,6 +81,16 @@ def _points(cls):
                 inputs.append(min(max(x, v.lo), v.hi))
         if _initial(cls, params, inputs)[0] is not None:
             points.append((params, inputs))
+    # Integer inputs with a range (a mode, a rotor index) through every value, on the points with
+    # small and with large Reals: a dependency that only a given rotor's fault mode shows is seen
+    ints = [v for v in cls.INPUTS if v.type == "Integer" and not math.isinf(v.hi)]
+    top = max((int(v.hi - v.start) for v in ints), default=1)
+    for params, reals in (points[2], points[3]):  # small and large Reals
+        for j in range(1 if reals is points[3][1] else 2, top + 1):
+            inputs = [min(v.start + j, v.hi) if v.type == "Integer" else x
+                      for v, x in zip(cls.INPUTS, reals)]
+            if _initial(cls, params, inputs)[0] is not None:
+                points.append((params, inputs))
     return points
 
 
@@ -118,7 +128,12 @@ def test_initial_outputs_depend_on_what_the_component_declares(name):
     for o in outputs:
         undeclared = seen[o] - set(declared[o])
         assert not undeclared, f"{name}.{o} moves with {sorted(undeclared)}, not declared"
-        declared_inputs = {k for k in declared[o] if k in input_names}
+        # an input whose effect needs a given discrete mode (the estimate of the one rotor
+        # isolated) is declared as a "may depend" (FMI's ModelStructure is an over-estimate) and
+        # need not be seen at these points; every other declared input must be
+        conditional = set(getattr(cls, "CONDITIONAL_INPUTS", ()))
+        declared_inputs = {k for k in declared[o] if k in input_names
+                           and k.split("[")[0] not in conditional}
         assert declared_inputs <= seen[o], \
             f"{name}.{o}: declared on {sorted(declared_inputs - seen[o])}, never seen to move"
 

@@ -128,8 +128,8 @@ def pd_fmu(tmp_path_factory) -> Path:
 
 
 def swapped_system(folder: Path, fmu: Path, source: str = "resources/pd_controller.fmu") -> Path:
-    """A copy of the project's system with ``fmu`` at ``source`` as the controller, bound to
-    its own parameter set instead of controller_mocap.ssv."""
+    """A copy of the project's system with ``fmu`` at ``source`` as the controller (without the
+    alpha_hat inputs), bound to its own parameter set instead of controller_mocap.ssv."""
     folder.mkdir(parents=True)
     for ssv in DEFAULT_SYSTEM.glob("*.ssv"):
         shutil.copyfile(ssv, folder / ssv.name)
@@ -140,6 +140,13 @@ def swapped_system(folder: Path, fmu: Path, source: str = "resources/pd_controll
                       '<ssd:ParameterBinding source="pd.ssv"/>')):
         assert text.count(old) == 1
         text = text.replace(old, new)
+    # the PD controller has no use for the detector's estimates: no alpha_hat inputs, and the
+    # SSD's controller connectors and connections for them go
+    lines = [ln for ln in text.splitlines(keepends=True)
+             if not ('name="alpha_hat[' in ln and 'kind="input"' in ln)
+             and not 'endConnector="alpha_hat[' in ln]
+    assert len(lines) == len(text.splitlines()) - 8
+    text = "".join(lines)
     (folder / "SystemStructure.ssd").write_text(text)
     target = folder / source
     target.parent.mkdir(parents=True, exist_ok=True)

@@ -31,8 +31,9 @@ ONSETS = (3.0, 7.0, 11.0, 15.0)  # two seconds after each waypoint switch
 TWICE = {"sensors.scale": 2.0, "detector.sigma_eta": [0.004] * 3,
          "detector.sigma_pos": [0.002] * 3, "detector.sigma_eta_dot": [0.02] * 3,
          "detector.sigma_vel": [0.02] * 3}
-#: 10 ms of latency on every channel, and the detector told so (one more: the sensor's step)
-LATENCY = {"sensors.latency": 10, "detector.measurement_delay": 11}
+#: 10 ms of latency on every channel, and the detector (one more: the sensor's step) and the
+#: controller's fault mode told so
+LATENCY = {"sensors.latency": 10, "detector.measurement_delay": 11, "controller.latency_comp": 10}
 GUST = [{"time": 1.0, "variable": "wind_force[1]", "value": 2.0},
         {"time": 1.0, "variable": "wind_moment[1]", "value": 0.15},
         {"time": 2.0, "variable": "wind_force[1]", "action": "reset"},

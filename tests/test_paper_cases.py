@@ -58,13 +58,11 @@ def test_gust_alarms_end_with_the_gust(cases):
 
 
 def test_steady_spin_rate(cases):
-    """Without noise the spin is the physics' mu m g / yaw damping; with noise the rotor
-    opposite the lost one runs at a jittered, on average positive thrust and the spin is lower
-    (docs/design.md)."""
-    spin = abs(cases["ideal: hover, loss 2"]["spin_rate"]["mean_last_2s"])
-    assert spin == pytest.approx(predicted_spin_rate(), rel=0.05)
-    noisy = abs(cases["hover, loss rotor 2"]["spin_rate"]["mean_last_2s"])
-    assert 0.6 * predicted_spin_rate() < noisy < spin
+    """The spin is the physics' mu m g / yaw damping: in two-rotor flight the rotor opposite the
+    lost one is off, so its reaction torque does not slow the spin, with or without noise."""
+    for name in ("ideal: hover, loss 2", "hover, loss rotor 2"):
+        spin = abs(cases[name]["spin_rate"]["mean_last_2s"])
+        assert spin == pytest.approx(predicted_spin_rate(), rel=0.01), name
 
 
 @pytest.mark.parametrize("name, delay", [("ideal: loss rotor 2", 0.025),

@@ -44,7 +44,8 @@ def test_project_ssd_model():
     assert pairs == {("trajectory", "controller"), ("plant", "sensors"), ("sensors", "controller"),
                      ("sensors", "detector"), ("controller", "plant"), ("controller", "detector"),
                      ("detector", "controller"), ("wind", "plant")}
-    assert len(system.connections) == 10 + 12 + 12 + 12 + 4 + 4 + 2 + 6
+    # detector -> controller: fault, rotor and the four estimates alpha_hat
+    assert len(system.connections) == 10 + 12 + 12 + 12 + 4 + 4 + 2 + 4 + 6
     ends = {(c.end_element, c.end_connector) for c in system.connections}
     assert ("plant", "alpha[2]") not in ends  # the fault comes from the scenario
     assert ("controller", "fault") in ends and ("controller", "rotor") in ends
