@@ -7,16 +7,21 @@ with the small-angle arctangents); the inner loop (eqs. 20-22) inverts the rotat
 eq. (7) and adds the sigmoid switching term; four rotors are allocated through the mixer of
 eq. (4) with yaw given up first when a rotor saturates.
 
-Fault mode (``rotor`` isolated by the detector while ``fault`` = 1): the isolated rotor is
-commanded to zero, yaw is released and the three remaining rotors are allocated for thrust, roll
-and pitch. ``fault_law`` chooses the attitude law there:
+Fault mode (``rotor`` isolated by the detector while ``fault`` = 1; the laws are in
+:mod:`.fault_laws`), ``fault_law``:
 
+* 2 (default), two-rotor flight: the isolated rotor and the one opposite it are off, yaw is
+  released, the other diagonal's pair holds the thrust axis with an LQR scheduled on the yaw rate
+  and keeps the vertical force first; a rotor the detector's estimate ``alpha_hat`` still sees
+  working (below ``give_up``) is flown on what is left of it instead;
+* 1, reduced-attitude SMC of the thrust direction on the three remaining rotors (the paper's
+  ref. [37]);
 * 0, the paper's: eq. (22) without its yaw row, on Euler angles whose targets turn with the
-  measured yaw (eq. 19) and whose rates carry that turning as feed-forward;
-* 1 (default), reduced-attitude control of the thrust direction (the paper's ref. [37]; Mueller &
-  D'Andrea, ICRA 2014): the sliding variable is the body-rate error against the rates that turn
-  the body z axis onto the desired thrust direction, so the fast yaw spin enters exactly through
-  the kinematics instead of through Euler-angle feed-forward. See docs/design.md for why.
+  measured yaw (eq. 19), on the three remaining rotors.
+
+A motor model (the plant's first-order lags) keeps the thrust each rotor is giving; the
+reference acceleration is low-passed (``acc_ref_tau``). docs/design.md has every deviation from
+the paper with its measured reason.
 """
 from __future__ import annotations
 
@@ -26,8 +31,8 @@ from dataclasses import dataclass
 
 from .airframe import HUMMINGBIRD, ModelParams, state_vars
 from .allocation import allocate2, allocate3, allocate4, inverse_mixers, pair_axes
-from .controller_gains import DEGRADED as DEGRADED_GAINS, GAINS as FAULT_GAINS
 from .errors import ParameterError
+from .fault_laws import euler_torques, reduced_torques, sig as _sig, two_rotor_torques
 from .interface import Component, Var, layout, vector
 from .params import param
 from .rigidbody import YAW_SIGN, body_rates, body_z_axis, gyro, hdot_omega
@@ -129,60 +134,8 @@ _OUT = (vector("thrust_cmd", 4, "N", "thrust command of rotor {i}")
 IN, OUT = layout(_IN), layout(_OUT)
 
 
-def _sig(s: float, eps: float) -> float:
-    """The sigmoid of eq. (16): s / (|s| + eps)."""
-    return s / (abs(s) + eps)
-
-
 def _clip(v: float, lim: float) -> float:
     return -lim if v < -lim else (lim if v > lim else v)
-
-
-def _axis_in_body(phi, theta, psi, bx, by, bz):
-    """The NED vector (bx, by, bz) in body coordinates: E_R_B^T b (eq. 1)."""
-    sp, cp = math.sin(phi), math.cos(phi)
-    st, ct = math.sin(theta), math.cos(theta)
-    ss, cs = math.sin(psi), math.cos(psi)
-    return (cs * ct * bx + ss * ct * by - st * bz,
-            (cs * st * sp - ss * cp) * bx + (ss * st * sp + cs * cp) * by + ct * sp * bz,
-            (cs * st * cp + ss * sp) * bx + (ss * st * cp - cs * sp) * by + ct * cp * bz)
-
-
-def _predict(na, nb, wa, wb, t_a, t_b, r, h, jx, jy, jz, tau):
-    """(n_a, n_b, omega_a, omega_b) ``tau`` seconds ahead by the model the fault-mode gains are
-    designed on, with r, the coupling c = (J_z - J_t) r + h and the torques held: in complex form
-    w = omega_a + i omega_b, w_dot = i (c / J_t) w + T / J_t, and m = n_a + i n_b,
-    m_dot = -i r m + i w (the rate taken as the mean of its two ends)."""
-    jt = 0.5 * (jx + jy)
-    th = ((jz - jt) * r + h) / jt * tau
-    rot = complex(math.cos(th), math.sin(th))
-    w0 = complex(wa, wb)
-    tq = complex(t_a, t_b) * (tau / jt)
-    w1 = rot * w0 + (tq if abs(th) < 1e-9 else (rot - 1.0) / complex(0.0, th) * tq)
-    ph = -r * tau
-    spin = complex(math.cos(ph), math.sin(ph))
-    kern = tau if abs(ph) < 1e-9 else (1.0 - spin) / complex(0.0, r)
-    m1 = spin * complex(na, nb) + 1j * 0.5 * (w0 + w1) * kern
-    return m1.real, m1.imag, w1.real, w1.imag
-
-
-def _interp_row(table, r: float):
-    """The row of ``table`` (rows sorted by their first entry) linearly interpolated at r,
-    held at the ends."""
-    if r <= table[0][0]:
-        return table[0]
-    if r >= table[-1][0]:
-        return table[-1]
-    lo, hi = 0, len(table) - 1
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if table[mid][0] <= r:
-            lo = mid
-        else:
-            hi = mid
-    a, b = table[lo], table[hi]
-    w = (r - a[0]) / (b[0] - a[0])
-    return tuple(x + w * (y - x) for x, y in zip(a, b))
 
 
 def _wrap(a: float) -> float:
@@ -448,9 +401,9 @@ class Controller(Component):
                 fm = self.motors
                 eff = 1.0 - alpha if mode_in > 4 else 0.0  # what is left of the isolated rotor
                 t_a = arm_o * (fm[o] - eff * fm[mode - 1])  # it sits opposite o: arm -arm_o
-                tau_b, tau_a = self._fault_lqr(mode, phi, theta, psi, bx, by, bz, pr, qr, rr,
-                                               b1, b2, arm * (fm[p1] - fm[p2]), t_a,
-                                               mode_in > 4, h_rot)
+                tau_b, tau_a = two_rotor_torques(p, self._dt, mode, phi, theta, psi, bx, by, bz,
+                                                 pr, qr, rr, b1, b2, arm * (fm[p1] - fm[p2]),
+                                                 t_a, mode_in > 4, h_rot)
                 f = [0.0, 0.0, 0.0, 0.0]
                 if mode_in > 4:
                     # the torque about a from the isolated rotor (on what is left of it) or
@@ -467,10 +420,10 @@ class Controller(Component):
                 y[OUT.eta_des:OUT.eta_des + 3] = [phi_d, theta_d, psi]
                 return
             if p.fault_law == 0:
-                tx, ty = self._fault_euler(phi, theta, phid, thetad, psid, phi_d, theta_d,
-                                           pr, qr, gx, gy)
+                tx, ty = euler_torques(p, phi, theta, phid, thetad, psid, phi_d, theta_d,
+                                       pr, qr, gx, gy)
             else:
-                tx, ty = self._fault_reduced(phi, theta, psi, bx, by, bz, pr, qr, rr, gx, gy)
+                tx, ty = reduced_torques(p, phi, theta, psi, bx, by, bz, pr, qr, rr, gx, gy)
             keep, mi = self._minv3[mode - 1]
             f = allocate3(keep, mi, p.f_max, thrust, tx, ty)
         y = self.y
@@ -485,77 +438,6 @@ class Controller(Component):
         for i in range(4):
             h -= YAW_SIGN[i] * p.I_rotor * math.sqrt(max(self.y[OUT.thrust_cmd + i], 0.0) / p.k_f)
         return h
-
-    def _fault_euler(self, phi, theta, phid, thetad, psid, phi_d, theta_d, pr, qr, gx, gy):
-        """The paper's fault mode: eq. (22) on roll and pitch only, targets turning with yaw."""
-        p = self.params
-        e1, e2 = phi - phi_d, theta - theta_d
-        d1, d2 = psid * theta_d, -psid * phi_d
-        ed1, ed2 = phid - d1, thetad - d2
-        s1 = ed1 + p.lambda_att * e1
-        s2 = ed2 + p.lambda_att * e2
-        a1 = -psid * psid * phi_d - p.lambda_att * ed1 - p.rho_att * _sig(s1, p.eps_att)
-        a2 = -psid * psid * theta_d - p.lambda_att * ed2 - p.rho_att * _sig(s2, p.eps_att)
-        h1, h2, h3 = hdot_omega(phi, theta, phid, thetad, psid)
-        # yaw released: its Euler acceleration is whatever it is; take the present one (h3)
-        wdx, wdy, _ = body_rates(phi, theta, a1 - h1, a2 - h2, 0.0)
-        return (p.J_x * wdx + gx + p.drag_p * pr, p.J_y * wdy + gy + p.drag_q * qr)
-
-    def _fault_lqr(self, mode, phi, theta, psi, bx, by, bz, pr, qr, rr, b1, b2, t_b, t_a,
-                   degraded=False, h_rot=0.0):
-        """Two-rotor attitude law: the LQR of ``orchestrator/design.fault_model`` on (n_a, n_b,
-        omega_a, omega_b, T_b, T_a), scheduled on the measured yaw rate; T_b and T_a are the
-        torques of the pair and of the opposite rotor as the motor model has them; returns the
-        pair's torque command u_b and (``degraded``: a rotor with effectiveness left, flown with
-        the :data:`DEGRADED_GAINS`) the torque command about a, u_a, N m (else 0).
-
-        n is the desired thrust axis in body coordinates, b the pair's torque axis and
-        a = (b_y, -b_x), so that (a, b, z) is right-handed; the gyroscopic
-        coupling of the spinning body turns a rate about a into one about b, which the pair
-        can then stop (Mueller & D'Andrea, relaxed hover, IJRR 2016)."""
-        nx, ny, _ = _axis_in_body(phi, theta, psi, bx, by, bz)
-        na, nb = b2 * nx - b1 * ny, b1 * nx + b2 * ny
-        wa, wb = b2 * pr - b1 * qr, b1 * pr + b2 * qr
-        p = self.params
-        if p.latency_comp > 0 and self._dt > 0.0:
-            na, nb, wa, wb = _predict(na, nb, wa, wb, t_a, t_b, rr, h_rot, p.J_x, p.J_y, p.J_z,
-                                      p.latency_comp * self._dt)
-        table = (DEGRADED_GAINS if degraded else FAULT_GAINS)[YAW_SIGN[mode - 1]]
-        k = _interp_row(table, rr)
-        u_b = -(k[1] * na + k[2] * nb + k[3] * wa + k[4] * wb + k[5] * t_b + k[6] * t_a)
-        if not degraded:
-            return u_b, 0.0
-        return u_b, -(k[7] * na + k[8] * nb + k[9] * wa + k[10] * wb + k[11] * t_b + k[12] * t_a)
-
-    def _fault_reduced(self, phi, theta, psi, bx, by, bz, pr, qr, rr, gx, gy):
-        """Reduced-attitude SMC of the thrust direction (ref. [37])."""
-        p = self.params
-        # desired axis in body coordinates: n = B_R_E b_d (R^T of eq. 1)
-        sp, cp = math.sin(phi), math.cos(phi)
-        st, ct = math.sin(theta), math.cos(theta)
-        ss, cs = math.sin(psi), math.cos(psi)
-        # rows of R^T: body x, y axes in NED
-        ex = (cs * ct, ss * ct, -st)
-        ey = (cs * st * sp - ss * cp, ss * st * sp + cs * cp, ct * sp)
-        ez = (cs * st * cp + ss * sp, ss * st * cp - cs * sp, ct * cp)
-        nx = ex[0] * bx + ex[1] * by + ex[2] * bz
-        ny = ey[0] * bx + ey[1] * by + ey[2] * bz
-        nz = max(ez[0] * bx + ez[1] * by + ez[2] * bz, 0.2)
-        lam = p.lambda_red
-        # kinematics of a fixed world vector seen from the body: n_dot = n x omega.
-        # Rates that make (n_x, n_y) decay at lam, the spin r included:
-        p_d = (nx * rr - lam * ny) / nz
-        q_d = (ny * rr + lam * nx) / nz
-        # feed-forward of their change from the kinematics at the present rates
-        nxd = ny * rr - nz * qr
-        nyd = nz * pr - nx * rr
-        pd_dot = (nxd * rr - lam * nyd) / nz
-        qd_dot = (nyd * rr + lam * nxd) / nz
-        s1 = pr - p_d
-        s2 = qr - q_d
-        wdx = pd_dot - lam * s1 - p.rho_red * _sig(s1, p.eps_red)
-        wdy = qd_dot - lam * s2 - p.rho_red * _sig(s2, p.eps_red)
-        return (p.J_x * wdx + gx + p.drag_p * pr, p.J_y * wdy + gy + p.drag_q * qr)
 
     def get_state(self) -> dict:
         return {"mode": self.mode, "given_up": self.given_up, "held": self.held, "alpha_f": self.alpha_f, "integ": list(self.integ), "u": list(self.u),
