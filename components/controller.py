@@ -81,8 +81,9 @@ class ControllerParams(ModelParams):
                               "state over (a 40 rad/s spin turns the body 0.4 rad in 10 ms), "
                               "communication steps", 0, 1000, type="Integer")
     recover: float = param(0.5, "1", "fault mode: an isolated rotor stays isolated while its "
-                           "estimate is at or above this, even when the detector's decision "
-                           "clears (as Table 1 clears a partial loss)", 0.0, 1.0)
+                           "estimate, low-passed over give_up_tau, is at or above this, even "
+                           "when the detector's decision clears (as Table 1 clears a partial "
+                           "loss)", 0.0, 1.0)
     give_up_tau: float = param(0.1, "s", "time constant of the low-pass on the isolated "
                                "rotor's estimate that decides giving it up for good", 0.0, 10.0)
     give_up: float = param(0.9, "1", "fault mode: an isolated rotor whose estimated loss of "
@@ -188,7 +189,8 @@ class Controller(Component):
         self.mode = 0
         self.given_up = 0  # the rotor given up in this fault mode (0: none yet)
         self.held = 0  # the rotor isolated last, kept while its estimate is at or above recover
-        self.alpha_f = 0.0  # the isolated rotor's estimate, low-passed over give_up_tau
+        self.alpha_f = 0.0  # the isolated rotor's estimate, low-passed over give_up_tau (it
+        # decides giving the rotor up and keeping it isolated after the decision clears)
         self.integ = [0.0] * 6  # integrals of the x, y, z, phi, theta, psi errors, m.s / rad.s
         self._err = [0.0] * 6
         self.est = None  # filtered position and velocity (NED, m and m/s) once stepping
@@ -293,7 +295,7 @@ class Controller(Component):
         self.held = lost
         if lost == 0:
             self.given_up, self.alpha_f = 0, 0.0
-        elif self.given_up != lost:
+        else:
             alpha = min(max(self.u[IN.alpha_hat + lost - 1], 0.0), 1.0)
             a = 1.0 if p.give_up_tau <= 0.0 else 1.0 - math.exp(-dt / p.give_up_tau)
             self.alpha_f += a * (alpha - self.alpha_f)
@@ -322,8 +324,7 @@ class Controller(Component):
         fault = int(round(u[IN.fault]))
         rotor = int(round(u[IN.rotor]))
         lost = rotor if (fault == 1 and 1 <= rotor <= 4) else 0
-        if (lost == 0 and self.held and p.fault_law == 2
-                and u[IN.alpha_hat + self.held - 1] >= p.recover):
+        if lost == 0 and self.held and p.fault_law == 2 and self.alpha_f >= p.recover:
             lost = self.held  # a partial loss the decision has cleared is still there
         alpha = 0.0
         if lost and self.given_up != lost:

@@ -110,10 +110,11 @@ def test_fault_mode_gives_up_the_isolated_rotor(law):
     assert c.get("thrust_cmd[3]") == 0.0
     assert sum(c.y[0:4]) == pytest.approx(HUMMINGBIRD.mass * HUMMINGBIRD.g, rel=1e-9)
     # a decision without an isolated rotor keeps the normal mode (law 2: once the rotor's
-    # estimate says it is healthy)
+    # low-passed estimate says it is healthy)
     c.u[IDX["alpha_hat[3]"]] = 0.0
     c.u[IDX["rotor"]] = 0
-    c.step(1e-3, 1e-3)
+    for k in range(1 if law < 2 else 500):
+        c.step(1.0 + k * 1e-3, 1e-3)
     assert c.get("mode") == 0
 
 
@@ -164,14 +165,16 @@ def test_a_rotor_with_effectiveness_left_keeps_flying():
     for k in range(300):
         c.step(0.201 + k * 1e-3, 1e-3)
     assert c.given_up == 2
-    c.u[IDX["alpha_hat[2]"]] = 0.5  # a frozen estimate no longer brings it back
+    c.u[IDX["alpha_hat[2]"]] = 0.5  # an estimate that falls no longer brings it back
     c.step(0.6, 1e-3)
     assert c.get("mode") == 2
     c.u[IDX["fault"]] = 0  # the decision cleared, the estimate still says damaged: held
-    c.step(0.601, 1e-3)
-    assert c.get("mode") == 2
-    c.u[IDX["alpha_hat[2]"]] = 0.2  # and below recover: normal mode, nothing given up
-    c.step(0.602, 1e-3)
+    for k in range(100):
+        c.step(0.601 + k * 1e-3, 1e-3)
+        assert c.get("mode") == 2
+    c.u[IDX["alpha_hat[2]"]] = 0.2  # once its low-passed value is below recover: normal mode
+    for k in range(300):
+        c.step(0.701 + k * 1e-3, 1e-3)
     assert c.get("mode") == 0 and c.given_up == 0 and c.held == 0
 
 
