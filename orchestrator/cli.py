@@ -49,7 +49,8 @@ COMMANDS = (
      ".system.pack:create_command_parser"),
     ("params", "check (or write) ssp/*.ssv against the components' defaults",
      ".system.parameter_sets:create_command_parser"),
-    ("design", "compute the detector's observer gain L with python-control",
+    ("design", "compute the detector's observer gain L and the controller's fault-mode gains "
+     "with python-control",
      ".design:create_command_parser"),
 )
 

@@ -1,6 +1,11 @@
-"""Design-time computation of the detector's observer gain L and Lyapunov matrix Xi.
+"""Design-time computation of the detector's observer gain L and Lyapunov matrix Xi, and of the
+controller's fault-mode LQR gains.
 
-Run ``quadfdi design`` after changing the airframe or the poles: it linearizes the observer
+The controller's (:func:`fault_gains`): the two-rotor attitude model :func:`fault_model` at each
+yaw rate of :data:`FAULT_RATE_GRID`, ``control.lqr`` with :data:`FAULT_WEIGHTS`, written into
+``components/controller_gains.py`` (docs/design.md, controller deviation 2).
+
+The detector's: run ``quadfdi design`` after changing the airframe or the poles: it linearizes the observer
 model at hover, places the poles of A_lin - L C with python-control (``control.place``), solves
 A_o^T Xi + Xi A_o = -Q (``control.lyap``), and writes the values into
 ``components/detector_gains.py``, so that nothing at run time (and no FMU) needs python-control,
