@@ -74,7 +74,7 @@ def interp_row(table, r: float):
 
 
 def two_rotor_torques(p, dt, mode, phi, theta, psi, bx, by, bz, pr, qr, rr, b1, b2, t_b, t_a,
-               degraded=False, h_rot=0.0):
+                      degraded=False, h_rot=0.0):
     """Two-rotor attitude law: the LQR of ``orchestrator/design.fault_model`` on (n_a, n_b,
     omega_a, omega_b, T_b, T_a), scheduled on the measured yaw rate; T_b and T_a are the
     torques of the pair and of the opposite rotor as the motor model has them; returns the
@@ -90,7 +90,7 @@ def two_rotor_torques(p, dt, mode, phi, theta, psi, bx, by, bz, pr, qr, rr, b1, 
     wa, wb = b2 * pr - b1 * qr, b1 * pr + b2 * qr
     if p.latency_comp > 0 and dt > 0.0:
         na, nb, wa, wb = predict(na, nb, wa, wb, t_a, t_b, rr, h_rot, p.J_x, p.J_y, p.J_z,
-                                  p.latency_comp * dt)
+                                 p.latency_comp * dt)
     table = (DEGRADED_GAINS if degraded else FAULT_GAINS)[YAW_SIGN[mode - 1]]
     k = interp_row(table, rr)
     u_b = -(k[1] * na + k[2] * nb + k[3] * wa + k[4] * wb + k[5] * t_b + k[6] * t_a)
@@ -102,16 +102,8 @@ def two_rotor_torques(p, dt, mode, phi, theta, psi, bx, by, bz, pr, qr, rr, b1, 
 def reduced_torques(p, phi, theta, psi, bx, by, bz, pr, qr, rr, gx, gy):
     """Reduced-attitude SMC of the thrust direction (ref. [37])."""
     # desired axis in body coordinates: n = B_R_E b_d (R^T of eq. 1)
-    sp, cp = math.sin(phi), math.cos(phi)
-    st, ct = math.sin(theta), math.cos(theta)
-    ss, cs = math.sin(psi), math.cos(psi)
-    # rows of R^T: body x, y axes in NED
-    ex = (cs * ct, ss * ct, -st)
-    ey = (cs * st * sp - ss * cp, ss * st * sp + cs * cp, ct * sp)
-    ez = (cs * st * cp + ss * sp, ss * st * cp - cs * sp, ct * cp)
-    nx = ex[0] * bx + ex[1] * by + ex[2] * bz
-    ny = ey[0] * bx + ey[1] * by + ey[2] * bz
-    nz = max(ez[0] * bx + ez[1] * by + ez[2] * bz, 0.2)
+    nx, ny, nz = axis_in_body(phi, theta, psi, bx, by, bz)
+    nz = max(nz, 0.2)
     lam = p.lambda_red
     # kinematics of a fixed world vector seen from the body: n_dot = n x omega.
     # Rates that make (n_x, n_y) decay at lam, the spin r included:
