@@ -3,7 +3,7 @@ side in one run on one scenario, the whole ``quadfdi run`` by phase, where the t
 run goes, and (``--baseline REF``) the same against another commit.
 
     .venv/bin/python benchmarks/cosim_speed.py [SCENARIO] [--fmu-dir DIR] [--end S]
-        [--profile-seconds S] [--baseline REF] [--repeat N]
+        [--profile-seconds S] [--baseline REF] [--repeat N] [--step-size NAME=S ...]
 
 ``--end`` cuts or extends the scenario (default: its own end). The whole run is what ``quadfdi
 run SCENARIO --out DIR`` does after its imports: the FMUs' staleness check (cosim), stepping,
@@ -12,6 +12,11 @@ results.csv, summary, plots; its ratio to the stepping alone is printed per engi
 its FMUs built by its own code, and both trees' whole runs alternate ``--repeat`` times (default
 2) in child processes: before / after per phase with ratios ("process" also counts the
 interpreter's start and the imports).
+
+With ``--step-size trajectory=0.01`` (repeatable) the three engines also run a multi-rate copy
+of the system (that component steps every n base steps: the SSD's ``osp:StepSizeHint``, which
+libcosim reads too), side by side with the single-rate runs, and the ratios multi-rate /
+single-rate are printed.
 
 Default scenario: ssp/scenarios/square_rotor2_loss.json (square course, rotor 2 lost at 3 s,
 20 s at 1 ms). Every engine records every output at every step (our master's Recorder,
@@ -42,6 +47,7 @@ from quadfdi.orchestrator.errors import SlaveError
 from quadfdi.orchestrator.libcosim_reference import LibcosimRun, assemble_system
 from quadfdi.orchestrator.run import run_scenario
 from quadfdi.orchestrator.scenario import load_scenario
+from quadfdi.orchestrator.system.stepsizes import parse_step_size, write_system
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import baseline  # noqa: E402  (benchmarks/baseline.py)
@@ -176,6 +182,47 @@ def profile_cosim(scenario: Path, seconds: float, fmu_dir: Path, work: Path) -> 
     return text.getvalue()
 
 
+def engine_rows(scenario: Path, sc, fmu_dir: Path, system: Path, work: Path,
+                skip_libcosim: bool) -> dict:
+    """Run and print the three engines on ``scenario``; ``{engine: s per step}``."""
+    cos = master_run(scenario, "cosim", fmu_dir, work / "cosim")
+    inp = master_run(scenario, "inprocess", fmu_dir, work / "inprocess")
+    lc = None if skip_libcosim else libcosim_run(scenario, system)
+    rows = [("our master, inprocess", inp["wall_time"], inp["steps"], inp["status"], None),
+            ("our master, cosim (fmpy)", cos["wall_time"], cos["steps"], cos["status"], None)]
+    if lc is not None:
+        rows.append(("libcosim (libcosimpy)", lc["run"], lc["steps"], lc["status"], lc["load"]))
+    print(f"{'engine':<26}{'run s':>9}{'us/step':>10}{'x real time':>13}  status")
+    for name, wall, steps, status, load in rows:
+        sim = steps * sc.step_size
+        extra = f" (+{load:.2f} s loading)" if load is not None else ""
+        print(f"{name:<26}{wall:9.2f}{wall / max(steps, 1) * 1e6:10.0f}"
+              f"{sim / wall:13.2f}  {status} at {sim:g} s{extra}")
+    per = {n: w / max(s, 1) for n, w, s, _, _ in rows}
+    c, i = per["our master, cosim (fmpy)"], per["our master, inprocess"]
+    text = f"ratios per step: cosim / inprocess = {c / i:.2f}"
+    if lc is not None:
+        lcs = per["libcosim (libcosimpy)"]
+        text += f", cosim / libcosim = {c / lcs:.2f}, libcosim / inprocess = {lcs / i:.2f}"
+    print(text)
+    print(f"real-time factor of cosim: {cos['real_time_factor']:.2f} (simulated s per wall s)")
+    if lc is not None and lc["error"]:
+        print(f"libcosim did not finish: {lc['error']}")
+        print(f"  libcosim extrapolated to {sc.end:g} s at its measured per-step cost: "
+              f"{per['libcosim (libcosimpy)'] * sc.n_steps:.2f} s")
+    return per
+
+
+def multirate_copy(scenario: Path, sc, sizes: dict, work: Path) -> Path:
+    """The scenario on a copy of its system with per-component step sizes ``sizes``."""
+    ssd = write_system(sc.system.ssd_path, work / "mr-system", sizes)
+    data = json.loads(scenario.read_text())
+    data["system"] = str(ssd.parent)
+    path = work / f"{scenario.stem}_multirate.json"
+    path.write_text(json.dumps(data))
+    return path
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("scenario", nargs="?", default=str(DEFAULT))
@@ -187,6 +234,9 @@ def main(argv=None) -> int:
                     help="also compare whole runs against this commit (e.g. main)")
     ap.add_argument("--repeat", type=int, default=2, help="runs per tree with --baseline (2)")
     ap.add_argument("--skip-libcosim", action="store_true", help="no libcosim run")
+    ap.add_argument("--step-size", action="append", default=[], metavar="NAME=S",
+                    type=_step_size, help="also run a multi-rate copy: NAME steps every S "
+                    "seconds (repeatable), e.g. trajectory=0.01")
     args = ap.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="quadfdi-bench-"))
     scenario = cut(Path(args.scenario).resolve(), args.end, work)
@@ -199,32 +249,18 @@ def main(argv=None) -> int:
         print(f"scenario: {scenario.name} ({sc.description}), {sc.n_steps} steps of "
               f"{sc.step_size * 1e3:g} ms = {sc.end:g} s; every output recorded at every step; "
               f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} before the runs")
-        cos = master_run(scenario, "cosim", fmu_dir, work / "cosim")
-        inp = master_run(scenario, "inprocess", fmu_dir, work / "inprocess")
-        lc = None if args.skip_libcosim else libcosim_run(scenario, system)
-        rows = [("our master, inprocess", inp["wall_time"], inp["steps"], inp["status"], None),
-                ("our master, cosim (fmpy)", cos["wall_time"], cos["steps"], cos["status"], None)]
-        if lc is not None:
-            rows.append(("libcosim (libcosimpy)", lc["run"], lc["steps"], lc["status"],
-                         lc["load"]))
-        print(f"{'engine':<26}{'run s':>9}{'us/step':>10}{'x real time':>13}  status")
-        for name, wall, steps, status, load in rows:
-            sim = steps * sc.step_size
-            extra = f" (+{load:.2f} s loading)" if load is not None else ""
-            print(f"{name:<26}{wall:9.2f}{wall / max(steps, 1) * 1e6:10.0f}"
-                  f"{sim / wall:13.2f}  {status} at {sim:g} s{extra}")
-        per = {n: w / max(s, 1) for n, w, s, _, _ in rows}
-        c, i = per["our master, cosim (fmpy)"], per["our master, inprocess"]
-        text = f"ratios per step: cosim / inprocess = {c / i:.2f}"
-        if lc is not None:
-            lcs = per["libcosim (libcosimpy)"]
-            text += f", cosim / libcosim = {c / lcs:.2f}, libcosim / inprocess = {lcs / i:.2f}"
-        print(text)
-        print(f"real-time factor of cosim: {cos['real_time_factor']:.2f} (simulated s per wall s)")
-        if lc is not None and lc["error"]:
-            print(f"libcosim did not finish: {lc['error']}")
-            print(f"  libcosim extrapolated to {sc.end:g} s at its measured per-step cost: "
-                  f"{lcs * sc.n_steps:.2f} s")
+        per = engine_rows(scenario, sc, fmu_dir, system, work / "single", args.skip_libcosim)
+        if args.step_size:
+            sizes = dict(args.step_size)
+            mr_scenario = multirate_copy(scenario, sc, sizes, work)
+            mr_system = assemble_system(fmu_dir, dest=work / "mr-lc",
+                                        ssd=load_scenario(mr_scenario).system.ssd_path)
+            print("multi-rate copy: " + ", ".join(f"{n} every {v * 1e3:g} ms"
+                                                  for n, v in sizes.items()))
+            mr = engine_rows(mr_scenario, sc, fmu_dir, mr_system, work / "multi",
+                             args.skip_libcosim)
+            print("multi-rate / single-rate wall time per step: " + ", ".join(
+                f"{n} {mr[n] / per[n]:.2f}" for n in per))
         whole = {f"{e} (this tree)": whole_run(None, scenario, e, fmu_dir, work / f"w-{e}")
                  for e in ("inprocess", "cosim")}
         print_whole(whole)
@@ -235,6 +271,13 @@ def main(argv=None) -> int:
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return 0
+
+
+def _step_size(text: str):
+    try:
+        return parse_step_size(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def compare(ref: str, repeat: int, scenario: Path, fmu_dir: Path, work: Path) -> None:

@@ -216,6 +216,9 @@ class LibcosimRun:
             self.vars[name] = table
             self.outputs += [f"{name}.{n}" for n, (_, _, c) in table.items() if c == 2]
         self._check_against_execution()
+        # slave index -> base steps per step of that slave (libcosim read the same SSD hints)
+        self._factors = {self.slaves[name]: n
+                         for name, n in (getattr(scenario, "step_factors", None) or {}).items()}
         self._set_parameters()
         # our own normalized copy of the scenario for libcosim's parser
         self._tmp = Path(tempfile.mkdtemp(prefix="quadfdi-lc-scenario-"))
@@ -339,17 +342,36 @@ class LibcosimRun:
         return times, series
 
     def _read(self, first: int, last: int, series: dict, steps: list) -> int:
+        # a slave stepping every n base steps (osp:StepSizeHint) has samples at the steps that
+        # are multiples of n (and step 0): its value is held in between, as our master holds it
         count = last - first + 1
+        factors = self._factors
         for name, s, vr, is_int in self._observed:
             values = self._values_i if is_int else self._values_r
             get = self._get_i if is_int else self._get_r
-            got = get(self._obs_ptr, s, vr, first, count, ctypes.addressof(values),
-                      ctypes.addressof(self._steps), ctypes.addressof(self._times))
-            if got != count or self._steps[0] != first or self._steps[count - 1] != last:
-                raise QuadfdiError(f"libcosim: {name}: read {got} samples from step {first}, "
-                                   f"expected {count} ({self._last_error() if got < 0 else ''})")
-            series[name].extend(values[:count])
-        steps.extend(self._steps[:count] if self._observed else range(first, last + 1))
+            n = factors.get(s, 1)
+            lo = -(-first // n) * n  # the first sample step in [first, last]
+            want = 0 if lo > last else (last - lo) // n + 1
+            # libcosim reads the samples of the steps [lo, lo + span): span counts steps
+            got = get(self._obs_ptr, s, vr, lo, last - lo + 1, ctypes.addressof(values),
+                      ctypes.addressof(self._steps), ctypes.addressof(self._times)) \
+                if want else 0
+            if got != want or (want and (self._steps[0] != lo
+                                         or self._steps[want - 1] != lo + (want - 1) * n)):
+                raise QuadfdiError(f"libcosim: {name}: read {got} samples from step {lo}, "
+                                   f"expected {want} ({self._last_error() if got < 0 else ''})")
+            if n == 1:
+                series[name].extend(values[:count])
+                continue
+            column = series[name]
+            held = column[-1] if column else None
+            j = 0
+            for k in range(first, last + 1):
+                if j < want and k == lo + j * n:
+                    held = values[j]
+                    j += 1
+                column.append(held)
+        steps.extend(range(first, last + 1))
         return last + 1
 
     def _read_last(self, series: dict) -> None:

@@ -18,6 +18,14 @@ Algorithm of :meth:`Master.run`::
         (a copied value gets the standing override or bias of its input)
         observers see t_{k+1}; one may stop the run (status 'crashed', e.g. the vehicle is lost)
 
+Multi-rate (``step_factors``: a slave steps every n base steps, the SSD's ``osp:StepSizeHint``;
+Jacobi only), as libcosim's ``fixed_step_algorithm`` does it: at step k a slave with factor n
+does do_step(t_k, t_{k+n} - t_k) when k % n == 0; after the step its outputs are read when
+(k + 1) % n == 0 (until then observers see the values of its last completed step), and a
+connection from a slave with factor n_s to one with n_d is copied when (k + 1) % lcm(n_s, n_d)
+== 0: a slow slave's inputs are sampled on its own grid and held, its outputs are held for the
+fast ones.
+
 A slave raising an exception ends the run with status 'failed' and a :class:`SlaveError`
 (slave, time, message); observers still get ``finish``. A slave that asks to end the simulation
 (:class:`TerminationRequested`: an FMU's fmi2Discard with fmi2Terminated) ends it as 'completed',
@@ -35,9 +43,10 @@ writes files; observers do.
 """
 from __future__ import annotations
 
+import math
 import time as _time
 from dataclasses import dataclass
-from typing import Any, Iterable, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 from .errors import QuadfdiError, SlaveError, TerminationRequested
 from .manipulator import ScenarioManipulator
@@ -114,11 +123,14 @@ class Master:
     ``connections`` are (start_element, start_connector, end_element, end_connector) tuples from
     an output to an input (:class:`.ssd.Connection`). ``method`` is ``"jacobi"`` (default) or
     ``"gauss-seidel"`` with ``order`` (slave names, each once; default the slaves' order).
+    ``step_factors`` maps a slave's name to the number of base steps its own step spans (an
+    integer >= 1; default 1 for every slave; > 1 needs Jacobi).
     """
 
     def __init__(self, slaves: Sequence[Slave], connections: Iterable[Sequence[str]],
                  step_size: float, *, start_time: float = 0.0, method: str = JACOBI,
-                 order: Sequence[str] | None = None, max_init_passes: int = 10):
+                 order: Sequence[str] | None = None, max_init_passes: int = 10,
+                 step_factors: Mapping[str, int] | None = None):
         if not step_size > 0.0:
             raise ValueError(f"step_size = {step_size!r} is not allowed: a number > 0, s")
         self.slaves = list(slaves)
@@ -138,6 +150,17 @@ class Master:
         if sorted(order) != sorted(names):
             raise ValueError(f"order = {list(order)} is not allowed: every slave once, of {names}")
         self.order = [self._index[n] for n in order]
+        self.factors = [1] * len(names)
+        for name, n in (step_factors or {}).items():
+            if name not in self._index:
+                raise ValueError(f"step_factors: {name!r} is not allowed: a slave of {names}")
+            if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+                raise ValueError(f"step_factors[{name!r}] = {n!r} is not allowed: an integer "
+                                 ">= 1 (base steps per step of that slave)")
+            self.factors[self._index[name]] = n
+        if method != JACOBI and max(self.factors) > 1:
+            raise ValueError(f"method = {method!r} with step factors {dict(step_factors)} is "
+                             f"not allowed: a multi-rate system runs with {JACOBI!r}")
         self._wire(connections)
 
     def _slave(self, name: str) -> int:
@@ -200,7 +223,8 @@ class Master:
             err = e if isinstance(e, SlaveError) else SlaveError(self._failing, t0, _text(e))
             result = RunResult("failed", 0, t0, error=err)
         if result is None:
-            result = self._loop(n_steps, manipulator, outs, observers)
+            loop = self._loop if max(self.factors) == 1 else self._loop_multirate
+            result = loop(n_steps, manipulator, outs, observers)
         self._terminate()
         result.wall_time = _time.perf_counter() - wall0
         for ob in observers:
@@ -333,6 +357,85 @@ class Master:
                     return RunResult("crashed", k1, t1, reason=reason)
             if stop is not None:
                 return RunResult("completed", k1, t1, reason=str(stop))
+        return RunResult("completed", n_steps, (t0_ns + n_steps * ns) / 1e9)
+
+    def _loop_multirate(self, n_steps: int, manipulator: ScenarioManipulator, outs: list,
+                        observers: Sequence[Observer]) -> RunResult:
+        """Jacobi with per-slave step factors (see the module docstring)."""
+        slaves = self.slaves
+        fac = self.factors
+        dt, t0 = self.step_size, self.start_time
+        steppers = [s.do_step for s in slaves]
+        getters = [s.get_all_outputs for s in slaves]
+        setters = [s.set_inputs for s in slaves]
+        mods = manipulator.mods
+        modified = manipulator.modified
+        # one batch per (destination, transfer period): period = lcm of both ends' factors
+        batches: dict[tuple[int, int], tuple[list, list]] = {}
+        for s, d, pos, dst in self._groups:
+            pairs, idx = batches.setdefault((math.lcm(fac[s], fac[d]), d), ([], []))
+            pairs.extend((s, p) for p in pos)
+            idx.extend(dst)
+        transfers = [(period, d, pairs, idx, setters[d])
+                     for (period, d), (pairs, idx) in sorted(batches.items())]
+        # the schedule repeats every lcm of the factors: per phase r = k mod L, who steps
+        # (k % n == 0), whose outputs are read and which batches are copied ((k + 1) % n == 0)
+        cycle = math.lcm(*fac)
+        schedule = []
+        everyone = range(len(slaves))
+        for r in range(cycle):
+            schedule.append((
+                [(who, steppers[who], fac[who]) for who in everyone if r % fac[who] == 0],
+                [(who, getters[who]) for who in everyone if (r + 1) % fac[who] == 0],
+                [tr[1:] for tr in transfers if (r + 1) % tr[0] == 0]))
+        observe = [ob.observe for ob in observers]
+        for f in observe:
+            reason = f(0, t0, outs)
+            if reason:
+                return RunResult("crashed", 0, t0, reason=reason)
+        next_ev = manipulator.next_step
+        who = 0
+        ns, t0_ns = round(dt * 1e9), round(t0 * 1e9)
+        t_next = t0_ns / 1e9
+        stop = None
+        for k in range(n_steps):
+            t = t_next
+            t_next = (t0_ns + (k + 1) * ns) / 1e9
+            k1 = k + 1
+            try:
+                if k == next_ev:
+                    try:
+                        manipulator.step_commencing(k, outs)
+                    finally:
+                        who = manipulator.last
+                    next_ev = manipulator.next_step
+                stepping, reading, copying = schedule[k % cycle]
+                for who, step, n in stepping:
+                    try:
+                        step(t, (t_next if n == 1 else (t0_ns + (k + n) * ns) / 1e9) - t)
+                    except TerminationRequested as e:
+                        if not e.step_completed:
+                            raise
+                        stop = stop or e
+                for who, get in reading:
+                    outs[who] = get()
+                for who, pairs, dst, setter in copying:
+                    vals = [outs[src][p] for src, p in pairs]
+                    m = mods[who]
+                    if m:
+                        vals = modified(m, dst, vals)
+                    setter(dst, vals)
+            except TerminationRequested as e:
+                return RunResult("completed", k, t, reason=str(e))
+            except Exception as e:  # noqa: BLE001 - any slave failure ends the run as 'failed'
+                err = e if isinstance(e, SlaveError) else SlaveError(slaves[who].name, t, _text(e))
+                return RunResult("failed", k, t, error=err)
+            for f in observe:
+                reason = f(k1, t_next, outs)
+                if reason:
+                    return RunResult("crashed", k1, t_next, reason=reason)
+            if stop is not None:
+                return RunResult("completed", k1, t_next, reason=str(stop))
         return RunResult("completed", n_steps, (t0_ns + n_steps * ns) / 1e9)
 
 

@@ -95,7 +95,8 @@ def build_master(scenario: Scenario, method: str = JACOBI,
             s.terminate()
         raise
     try:
-        return Master(slaves, system.connections, scenario.step_size, method=method, order=order)
+        return Master(slaves, system.connections, scenario.step_size, method=method, order=order,
+                      step_factors=getattr(scenario, "step_factors", None))
     except ValueError as e:  # a bad method or order: the caller's choice, not a bug
         for s in slaves:
             s.terminate()

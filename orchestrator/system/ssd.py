@@ -9,8 +9,11 @@ libcosim reads them in that order), parameter bindings (``ssd:ParameterBindings`
 ``ssd:ParameterValues``; read by :mod:`.ssv`, kept on each :class:`Element` in binding order), and
 ``ssd:DefaultExperiment`` with the OSP step-size annotation
 ``<osp:Algorithm><osp:FixedStepAlgorithm baseStepSize="..."/></osp:Algorithm>`` (a bare
-``osp:FixedStepAlgorithm`` is accepted too). Nested systems, signal dictionaries, parameter
-mappings, binding prefixes and connection transformations are refused with an
+``osp:FixedStepAlgorithm`` is accepted too), and per component the step size libcosim reads,
+``<ssd:Annotations><ssc:Annotation type="com.opensimulationplatform"><osp:StepSizeHint
+value="0.01"/></ssc:Annotation></ssd:Annotations>`` (:attr:`Element.step_size`: the component
+steps at that multiple of the base step, see :mod:`..master`). Nested systems, signal
+dictionaries, parameter mappings, binding prefixes and connection transformations are refused with an
 :class:`InputFileError` rather than ignored. Documents with a DOCTYPE (and so any entity
 declaration) are refused before use; the parser never resolves entities nor touches the network.
 
@@ -79,14 +82,17 @@ class ParameterBinding:
 
 @dataclass(frozen=True)
 class Element:
-    """One component: its name in the system, its source URI, its connectors and its parameter
-    bindings (in SSD order: a later binding wins)."""
+    """One component: its name in the system, its source URI, its connectors, its parameter
+    bindings (in SSD order: a later binding wins) and its own step size (s; None: the base
+    step) with the SSD line that declares it."""
 
     name: str
     source: str
     connectors: tuple[Connector, ...]
     _by_name: dict = field(default_factory=dict, compare=False, repr=False)
     bindings: tuple[ParameterBinding, ...] = ()
+    step_size: float | None = None
+    step_size_line: int | None = field(default=None, compare=False)
 
     def __post_init__(self):
         self._by_name.update((c.name, c) for c in self.connectors)
@@ -273,9 +279,31 @@ def _elements(file: Any, system: etree._Element, units: dict, folder: Path,
         if not source:
             raise InputFileError(file, where(el, "source"), source, "a source URI such as "
                                  "resources/<name>.fmu")
+        step, line = _step_size_hint(file, el)
         out.append(Element(name, source, tuple(_connectors(file, el, units)),
-                           bindings=tuple(_bindings(file, el, units, folder, member))))
+                           bindings=tuple(_bindings(file, el, units, folder, member)),
+                           step_size=step, step_size_line=line))
     return out
+
+
+def _step_size_hint(file: Any, comp: etree._Element) -> tuple[float | None, int | None]:
+    """The component's ``osp:StepSizeHint`` value (s) and line, as libcosim's SSP parser reads
+    it (the OSP annotation of the component); ``(None, None)`` without one."""
+    block = comp.find(_SSD + "Annotations")
+    if block is None:
+        return None, None
+    for ann in block.findall(_SSC + "Annotation"):
+        if ann.get("type") != "com.opensimulationplatform":
+            continue
+        hint = ann.find(_OSP + "StepSizeHint")
+        if hint is None:
+            continue
+        value = _float(file, hint, "value", None)
+        if value is None or not (value > 0.0 and value < float("inf")):
+            raise InputFileError(file, where(hint, "value"), hint.get("value"),
+                                 "a step size > 0, s (a multiple of the base step)")
+        return value, hint.sourceline
+    return None, None
 
 
 def relative_source(source: str) -> PurePosixPath | None:
