@@ -7,7 +7,8 @@ run goes, and (``--baseline REF``) the same against another commit.
 
 ``--end`` cuts or extends the scenario (default: its own end). The whole run is what ``quadfdi
 run SCENARIO --out DIR`` does after its imports: the FMUs' staleness check (cosim), stepping,
-results.csv, summary, plots; its ratio to the stepping alone is printed per engine. With
+results.csv, summary, plots (where a helper process draws them, "plots" is what the run waits
+for it after writing results.csv); its ratio to the stepping alone is printed per engine. With
 ``--baseline REF`` (a commit, e.g. ``main``) that commit's tree is exported (``git archive``),
 its FMUs built by its own code, and both trees' whole runs alternate ``--repeat`` times (default
 2) in child processes: before / after per phase with ratios ("process" also counts the
@@ -71,6 +72,11 @@ def timed(mod, name, key):
             acc[key] += time.perf_counter() - t
     setattr(mod, name, g)
 timed(R, "prepare_fmus", "prepare"); timed(R, "write_csv", "csv"); timed(P, "write_plots", "plots")
+try:  # a tree whose plots are drawn by a helper process: "plots" is the wait for it
+    import quadfdi.orchestrator.plot_process as PP
+    timed(PP.PlotProcess, "result", "plots")
+except ImportError:
+    pass
 t0 = time.perf_counter()
 r = R.run_scenario({scenario!r}, engine={engine!r}, out={out!r}, quiet=True, fmu_dir={fmu!r})
 acc.update(total=time.perf_counter() - t0, stepping=r["wall_time"], steps=r["steps"],

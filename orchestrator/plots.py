@@ -24,8 +24,12 @@ from typing import Sequence
 
 from .observers.recorder import Recorder
 
-__all__ = ["write_plots", "write_signal_plots", "RESIDUAL_INDEX", "PANELS_PER_FIGURE",
+__all__ = ["write_plots", "write_signal_plots", "FIGURES", "RESIDUAL_INDEX", "PANELS_PER_FIGURE",
            "MAX_FIGURES"]
+
+#: the figures of :func:`write_plots`, in the order they are drawn
+FIGURES = ("flight_path.png", "fault_flags.png", "residuals.png", "fault_estimates.png",
+           "thrust_yaw.png")
 
 #: residual[i] index of each plotted state, the order of eq. (31): phi, theta, psi, x, y, z, ...
 RESIDUAL_INDEX = {"phi": 1, "theta": 2, "x": 4, "y": 5, "z": 6}
@@ -110,9 +114,11 @@ def write_plots(rec: Recorder, out: str | Path, *,
                 faults: Sequence[tuple[float, float, int, float]] = (),
                 gusts: Sequence[tuple[float, float]] = (), title: str = "",
                 plant: str = "plant", trajectory: str = "trajectory",
-                detector: str = "detector", altitude: dict | None = None) -> list[Path]:
+                detector: str = "detector", altitude: dict | None = None,
+                only: Sequence[str] | None = None) -> list[Path]:
     """Write the plots into folder ``out``; returns the files written.
 
+    ``only``: the names of :data:`FIGURES` to draw (default all).
     ``altitude``: the summary's altitude figures; the lowest point after the fault and the
     altitude lost after it are marked on the altitude plot.
     ``waypoints`` are ``(t, x, y, z)`` (:func:`quadfdi.components.trajectory.waypoints`),
@@ -124,6 +130,7 @@ def write_plots(rec: Recorder, out: str | Path, *,
     t = rec.times
     col = rec.column
     written: list[Path] = []
+    want = set(FIGURES if only is None else only)
 
     def save(fig, name: str) -> None:
         if title:
@@ -135,12 +142,16 @@ def write_plots(rec: Recorder, out: str | Path, *,
     # flight path
     pos = [col(f"{plant}.pos[{i}]") for i in (1, 2, 3)]
     ref = [col(f"{trajectory}.pos_ref[{i}]") for i in (1, 2, 3)]
-    if all(p is not None for p in pos) or all(r is not None for r in ref):
+    if "flight_path.png" in want and (all(p is not None for p in pos)
+                                      or all(r is not None for r in ref)):
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
 
-        fig = Figure(figsize=(10, 4.5), layout="constrained")
+        fig = Figure(figsize=(10, 4.5))
         FigureCanvasAgg(fig)
+        # fixed margins, in inches of the 10 x 4.5 in figure (see _figure)
+        fig.subplots_adjust(left=0.8 / 10, right=1.0 - 0.2 / 10, bottom=0.55 / 4.5,
+                            top=1.0 - 0.6 / 4.5, wspace=0.25)
         top, alt = fig.subplots(1, 2, width_ratios=(1, 1.4))
         if all(r is not None for r in ref):
             every = max(1, len(t) // _MAX_POINTS)
@@ -179,7 +190,7 @@ def write_plots(rec: Recorder, out: str | Path, *,
 
     # fault flags (Fig. 10)
     flags = [(n, col(f"{detector}.{n}")) for n in ("flag1", "flag2", "fault")]
-    if any(v is not None for _, v in flags):
+    if "fault_flags.png" in want and any(v is not None for _, v in flags):
         fig, axes = _figure(3, 1.4)
         for ax, (n, v) in zip(axes, flags):
             _shade(ax, faults, gusts)
@@ -196,7 +207,7 @@ def write_plots(rec: Recorder, out: str | Path, *,
     # residues and bounds (Fig. 6)
     res = {k: (col(f"{detector}.residual[{i}]"), col(f"{detector}.bound_upper[{i}]"),
                col(f"{detector}.bound_lower[{i}]")) for k, i in RESIDUAL_INDEX.items()}
-    if any(r[0] is not None for r in res.values()):
+    if "residuals.png" in want and any(r[0] is not None for r in res.values()):
         fig, axes = _figure(len(res), 1.5)
         for ax, (k, (r, up, lo)) in zip(axes, res.items()):
             _shade(ax, faults, gusts)
@@ -215,7 +226,7 @@ def write_plots(rec: Recorder, out: str | Path, *,
 
     # fault estimates (Figs. 8-9)
     est = [[col(f"{detector}.{b}[{i}]") for i in range(1, 5)] for b in ("alpha_hat", "alpha_hat_ma")]
-    if any(v is not None for e in est for v in e):
+    if "fault_estimates.png" in want and any(v is not None for e in est for v in e):
         fig, axes = _figure(2, 2.0)
         for ax, b, e in zip(axes, ("alpha_hat", "alpha_hat_ma"), est):
             _shade(ax, faults, gusts)
@@ -235,7 +246,7 @@ def write_plots(rec: Recorder, out: str | Path, *,
     yaw_name = "body rate r"
     if yaw is None:
         yaw, yaw_name = col(f"{plant}.eta_dot[3]"), "psi_dot"
-    if any(v is not None for v in thrust) or yaw is not None:
+    if "thrust_yaw.png" in want and (any(v is not None for v in thrust) or yaw is not None):
         fig, axes = _figure(2, 2.0)
         _shade(axes[0], faults, gusts)
         _shade(axes[1], faults, gusts)

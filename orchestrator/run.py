@@ -156,8 +156,25 @@ def run_scenario(path: str | Path, engine: str = "inprocess", out: str | Path | 
         observers.append(VehicleLost())
     if not quiet and sys.stderr.isatty():
         observers.append(Progress())
-    result: RunResult = master.run(scenario.n_steps, scenario.events, observers)
+    # the quadrotor's plots are drawn by a helper process that imports matplotlib while the
+    # master steps (:mod:`.plot_process`); without it they are drawn here after the run
+    helper = None
+    if out is not None and plots and quadrotor:
+        from .plot_process import PlotProcess, worth_it
 
+        helper = PlotProcess() if worth_it() else None
+    try:
+        result: RunResult = master.run(scenario.n_steps, scenario.events, observers)
+        return _finish(path, out, plots, scenario, result, master, engine, method, summary,
+                       signals, recorder, quadrotor, waypoints, helper)
+    finally:
+        if helper is not None:
+            helper.close()
+
+
+def _finish(path, out, plots, scenario, result, master, engine, method, summary, signals,
+            recorder, quadrotor, waypoints, helper) -> dict:
+    """The report of a finished run and, with ``out``, its files."""
     report = dict(summary.result) if summary is not None else dict(signals.result)
     if summary is not None and signals is not None:
         report["variables"] = signals.result["variables"]
@@ -172,20 +189,24 @@ def run_scenario(path: str | Path, engine: str = "inprocess", out: str | Path | 
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        write_csv(recorder, out / "results.csv")
         files = ["results.csv", "summary.json"]
+        title = scenario.description or Path(path).stem
+        job = {}
+        if plots and quadrotor:
+            job = dict(waypoints=waypoints,
+                       faults=fault_intervals(scenario.events, result.stop_time),
+                       gusts=gust_intervals(scenario.params.get("wind"), scenario.events,
+                                            result.stop_time),
+                       title=title, altitude=report.get("altitude"))
+        sent = helper is not None and job and helper.submit("write_plots", recorder, out, **job)
+        write_csv(recorder, out / "results.csv")  # while the helper draws
         if plots:
             from .plots import write_plots, write_signal_plots
 
-            title = scenario.description or Path(path).stem
-            if quadrotor:
-                written = write_plots(recorder, out, waypoints=waypoints,
-                                      faults=fault_intervals(scenario.events, result.stop_time),
-                                      gusts=gust_intervals(scenario.params.get("wind"),
-                                                           scenario.events, result.stop_time),
-                                      title=title, altitude=report.get("altitude"))
-            else:
-                written = write_signal_plots(recorder, out, title=title)
+            written = helper.result() if sent else None
+            if written is None:
+                written = write_plots(recorder, out, **job) if quadrotor else \
+                    write_signal_plots(recorder, out, title=title)
             files += [p.name for p in written]
         report["files"] = files
         write_summary(report, out / "summary.json")

@@ -1,0 +1,183 @@
+"""The plots of a run drawn beside it, on the machine's other core.
+
+After the stepping, matplotlib's import (0.6-0.9 s on the project's machine) and the five figures
+of :func:`.plots.write_plots` (about 1.1 s) used to run one after the other, and after the
+writing of results.csv: together more than a third of a 20 s flight's stepping. A
+:class:`PlotProcess` started before the master steps is a child process (a fresh interpreter
+that inherits nothing from a process holding FMU instances) that imports matplotlib
+and the plot module while the run steps, then waits. After the run :meth:`PlotProcess.submit`
+sends it the recorded columns through a pipe, the caller writes results.csv meanwhile, and the
+child draws the figures in two forked halves (:data:`HALVES`) at once. The figures are drawn by
+the same code with the same matplotlib as in the caller, so the files are the same bytes
+(tests/test_plots_process.py). Whatever goes wrong in the helper (it could not start, died, or
+raised), :meth:`PlotProcess.result` returns None and the caller draws in its own process: the
+plots never go missing because of it.
+"""
+from __future__ import annotations
+
+import os
+import pickle
+import subprocess
+import sys
+import traceback
+from pathlib import Path
+from typing import Any
+
+__all__ = ["PlotProcess", "RecordedColumns", "HALVES", "worth_it"]
+
+#: the figures of write_plots in two groups of about the same drawing time, one per process
+HALVES = (("flight_path.png", "fault_flags.png", "thrust_yaw.png"),
+          ("residuals.png", "fault_estimates.png"))
+
+
+def worth_it() -> bool:
+    """A second core to draw on, and a platform that forks (the halves)."""
+    return (os.cpu_count() or 1) >= 2 and hasattr(os, "fork")
+
+
+class RecordedColumns:
+    """What the plot functions read of a :class:`.observers.Recorder` (``times``, ``names``,
+    ``types``, ``column``), from plain arrays: it pickles in one piece."""
+
+    def __init__(self, recorder):
+        self.times = recorder.times
+        self.names = list(recorder.names)
+        self.types = list(recorder.types)
+        self._arrays = {n: recorder.array(n) for n in self.names}
+
+    def array(self, name: str):
+        return self._arrays.get(name)
+
+    def column(self, name: str):
+        from .observers.recorder import _typed
+
+        a = self._arrays.get(name)
+        if a is None:
+            return None
+        return _typed(a, self.types[self.names.index(name)])
+
+
+class PlotProcess:
+    """One helper process for one run's plots: :meth:`submit` once, then :meth:`result`.
+
+    The helper is ``python -c`` of :func:`serve` (not multiprocessing: its ``spawn`` would import
+    the caller's main module again, which re-runs a script without a ``__main__`` guard); the
+    job goes to its stdin and the answer comes back on its stdout, both pickled."""
+
+    def __init__(self):
+        self._proc = None
+        try:
+            self._proc = subprocess.Popen(
+                [sys.executable, "-c", "from quadfdi.orchestrator.plot_process import serve; "
+                                       "serve()"],
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+        except OSError:  # no helper: the caller draws itself
+            self._proc = None
+
+    def submit(self, function: str, recorder, out: str | Path, **kwargs: Any) -> bool:
+        """Send the job ``plots.<function>(recorder, out, **kwargs)``; False if the helper is
+        gone (then draw here)."""
+        if self._proc is None:
+            return False
+        try:
+            job = pickle.dumps((function, RecordedColumns(recorder), str(out), kwargs),
+                               protocol=pickle.HIGHEST_PROTOCOL)
+            self._proc.stdin.write(job)
+            self._proc.stdin.close()
+            return True
+        except (OSError, ValueError, pickle.PicklingError):
+            self.close()
+            return False
+
+    def result(self) -> list[Path] | None:
+        """The files the helper wrote, or None when it failed (draw here then)."""
+        if self._proc is None:
+            return None
+        try:
+            status, payload = pickle.loads(self._proc.stdout.read())
+        except Exception:  # noqa: BLE001 - it died or said nothing readable
+            status, payload = "error", f"the plot process ended (exit {self._proc.poll()})"
+        self.close()
+        if status != "ok":
+            print(f"quadfdi: plots drawn in this process ({payload})", file=sys.stderr)
+            return None
+        return [Path(p) for p in payload]
+
+    def close(self) -> None:
+        proc, self._proc = self._proc, None
+        if proc is None:
+            return
+        for f in (proc.stdin, proc.stdout):
+            try:
+                f.close()
+            except (OSError, ValueError):
+                pass
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def serve() -> None:
+    """The helper: import while the parent steps, then draw the one job read from stdin and
+    write the answer to stdout."""
+    from . import plots
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: F401 - loaded now
+    from matplotlib.figure import Figure  # noqa: F401
+
+    data = sys.stdin.buffer.read()
+    if not data:
+        return  # the run ended without plots
+    try:
+        function, rec, out, kwargs = pickle.loads(data)
+        answer = ("ok", [str(p) for p in _draw(plots, function, rec, out, kwargs)])
+    except BaseException as e:  # noqa: BLE001 - reported to the parent, which draws itself
+        answer = ("error", "".join(traceback.format_exception_only(type(e), e)).strip())
+    sys.stdout.buffer.write(pickle.dumps(answer))
+    sys.stdout.buffer.flush()
+
+
+def _draw(plots, function: str, rec, out: str, kwargs: dict) -> list:
+    draw = getattr(plots, function)
+    if function != "write_plots" or not hasattr(os, "fork"):
+        return draw(rec, out, **kwargs)
+    first, second = HALVES
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the second half, in a forked copy of this (single-threaded) helper
+        os.close(read)
+        code = 0
+        try:
+            done = draw(rec, out, only=second, **kwargs)
+            os.write(write, "\n".join(str(p) for p in done).encode())
+        except BaseException as e:  # noqa: BLE001
+            os.write(write, f"\0{type(e).__name__}: {e}".encode())
+            code = 1
+        finally:
+            os._exit(code)
+    os.close(write)
+    try:
+        mine = draw(rec, out, only=first, **kwargs)
+    finally:
+        chunks = []
+        while True:
+            b = os.read(read, 65536)
+            if not b:
+                break
+            chunks.append(b)
+        os.close(read)
+        os.waitpid(pid, 0)
+    text = b"".join(chunks).decode()
+    if text.startswith("\0"):
+        raise RuntimeError(f"second half of the plots: {text[1:]}")
+    theirs = [Path(p) for p in text.split("\n") if p]
+    order = {name: n for n, name in enumerate(plots.FIGURES)}
+    return sorted(mine + theirs, key=lambda p: order.get(Path(p).name, len(order)))

@@ -1,0 +1,114 @@
+"""The plots drawn by a helper process (:mod:`quadfdi.orchestrator.plot_process`): the same
+files, byte for byte, as drawn in the run's own process; and when the helper cannot start, dies
+or fails, the run draws them itself and says so, never leaving one out nor a process behind."""
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+import quadfdi.orchestrator.plot_process as pp
+from quadfdi.orchestrator.plots import FIGURES
+from quadfdi.orchestrator.run import run_scenario
+from quadfdi.orchestrator.scenario import DEFAULT_SYSTEM
+
+
+@pytest.fixture(scope="module")
+def scenario(tmp_path_factory) -> Path:
+    """Rotor 2 lost at 0.5 s in hover, 1.5 s: every figure has something to show."""
+    folder = tmp_path_factory.mktemp("plots_process")
+    data = json.loads((DEFAULT_SYSTEM / "scenarios" / "hover_rotor2_loss.json").read_text())
+    data.update(system=str(DEFAULT_SYSTEM), end=1.5)
+    for ev in data["events"]:
+        ev["time"] = min(ev["time"], 0.5)
+    path = folder / "hover.json"
+    path.write_text(json.dumps(data))
+    return path
+
+
+def _children() -> set[int]:
+    """Processes whose parent is this one (Linux /proc)."""
+    me, out = os.getpid(), set()
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == me:
+                out.add(int(entry.name))
+    return out
+
+
+@pytest.fixture(scope="module")
+def drawn_here(scenario, tmp_path_factory) -> dict[str, bytes]:
+    out = tmp_path_factory.mktemp("here")
+    mp = pytest.MonkeyPatch()
+    mp.setattr(pp, "worth_it", lambda: False)
+    try:
+        rep = run_scenario(scenario, engine="inprocess", out=out, quiet=True)
+    finally:
+        mp.undo()
+    assert rep["files"][2:] == list(FIGURES)
+    return {name: (out / name).read_bytes() for name in FIGURES}
+
+
+def test_the_helper_draws_the_same_bytes(scenario, drawn_here, tmp_path, capsys):
+    assert pp.worth_it(), "this machine has two cores and fork: the helper is used"
+    before = _children()
+    rep = run_scenario(scenario, engine="inprocess", out=tmp_path, quiet=True)
+    assert rep["files"] == ["results.csv", "summary.json", *FIGURES]
+    for name in FIGURES:
+        assert (tmp_path / name).read_bytes() == drawn_here[name], name
+    assert "drawn in this process" not in capsys.readouterr().err  # the helper did it
+    assert _children() <= before
+
+
+@pytest.mark.parametrize("broken", ["cannot start", "dies", "raises"])
+def test_a_broken_helper_leaves_the_plots_to_the_run(scenario, drawn_here, tmp_path, capsys,
+                                                     monkeypatch, broken):
+    if broken == "cannot start":
+        monkeypatch.setattr(sys, "executable", str(tmp_path / "no-such-python"))
+    elif broken == "dies":
+        real = pp.subprocess.Popen
+        monkeypatch.setattr(pp.subprocess, "Popen", lambda cmd, **kw: real(
+            [cmd[0], "-c", "import sys; sys.stdin.buffer.read(); sys.exit(3)"], **kw))
+    else:
+        real = pp.subprocess.Popen
+        monkeypatch.setattr(pp.subprocess, "Popen", lambda cmd, **kw: real(
+            [cmd[0], "-c", "import pickle, sys; sys.stdin.buffer.read(); "
+                           "sys.stdout.buffer.write(pickle.dumps(('error', 'boom')))"], **kw))
+    before = _children()
+    rep = run_scenario(scenario, engine="inprocess", out=tmp_path, quiet=True)
+    assert rep["files"] == ["results.csv", "summary.json", *FIGURES]
+    for name in FIGURES:
+        assert (tmp_path / name).read_bytes() == drawn_here[name], name
+    err = capsys.readouterr().err
+    if broken != "cannot start":
+        assert "plots drawn in this process" in err
+        assert ("exit 3" if broken == "dies" else "boom") in err
+    assert _children() <= before
+
+
+def test_a_run_without_plots_starts_no_helper(scenario, tmp_path, monkeypatch):
+    started = []
+    monkeypatch.setattr(pp, "PlotProcess", lambda: started.append(1))
+    run_scenario(scenario, engine="inprocess", out=tmp_path, quiet=True, plots=False)
+    run_scenario(scenario, engine="inprocess", quiet=True)
+    assert not started and not list(tmp_path.glob("*.png"))
+
+
+def test_a_failed_run_closes_its_helper(scenario, tmp_path, monkeypatch):
+    from quadfdi.orchestrator.master import Master
+
+    def boom(*a, **k):
+        raise RuntimeError("the master broke")
+
+    monkeypatch.setattr(Master, "run", boom)
+    before = _children()
+    with pytest.raises(RuntimeError, match="the master broke"):
+        run_scenario(scenario, engine="inprocess", out=tmp_path, quiet=True)
+    assert _children() <= before
