@@ -25,7 +25,9 @@ from typing import Any
 
 __all__ = ["PlotProcess", "RecordedColumns", "HALVES", "worth_it"]
 
-#: the figures of write_plots in two groups of about the same drawing time, one per process
+#: the figures of write_plots in two groups of about the same drawing time (0.6-0.7 s each on
+#: the project's machine for a 30 s flight), one per process; the caller writes results.csv
+#: (0.35 s) meanwhile
 HALVES = (("flight_path.png", "fault_flags.png", "thrust_yaw.png"),
           ("residuals.png", "fault_estimates.png"))
 

@@ -37,7 +37,9 @@ RESIDUAL_INDEX = {"phi": 1, "theta": 2, "x": 4, "y": 5, "z": 6}
 PANELS_PER_FIGURE = 8
 MAX_FIGURES = 8
 _LOST = 0.99
-_MAX_POINTS = 4000  # per line; more cannot be told apart at this size
+# per line: the panels are about 750 px wide (6.8 in at 110 dpi), so 1000 buckets of a min and
+# a max give every pixel column its extremes; more points only cost drawing time
+_MAX_POINTS = 2000
 
 
 def _envelope(t: Sequence[float], v: Sequence[float]):
