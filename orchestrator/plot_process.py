@@ -23,7 +23,11 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-__all__ = ["PlotProcess", "RecordedColumns", "HALVES", "worth_it"]
+__all__ = ["PlotProcess", "RecordedColumns", "HALVES", "TIMEOUT", "worth_it"]
+
+#: s to wait for the helper's answer after the job was sent (the figures of a 30 s flight take
+#: under a second: a helper this late is stuck, and the run draws the plots itself)
+TIMEOUT = 120.0
 
 #: the figures of write_plots in two groups of about the same drawing time (0.6-0.7 s each on
 #: the project's machine for a 30 s flight), one per process; the caller writes results.csv
@@ -39,12 +43,15 @@ def worth_it() -> bool:
 
 class RecordedColumns:
     """What the plot functions read of a :class:`.observers.Recorder` (``times``, ``names``,
-    ``types``, ``column``), from plain arrays: it pickles in one piece."""
+    ``types``, ``column``) for the columns ``names`` (default all), from plain arrays: it pickles
+    in one piece."""
 
-    def __init__(self, recorder):
+    def __init__(self, recorder, names=None):
         self.times = recorder.times
-        self.names = list(recorder.names)
-        self.types = list(recorder.types)
+        keep = set(recorder.names if names is None else names)
+        pairs = [(n, k) for n, k in zip(recorder.names, recorder.types) if n in keep]
+        self.names = [n for n, _ in pairs]
+        self.types = [k for _, k in pairs]
         self._arrays = {n: recorder.array(n) for n in self.names}
 
     def array(self, name: str):
@@ -68,37 +75,49 @@ class PlotProcess:
 
     def __init__(self):
         self._proc = None
+        # one thread per library pool: the helper forks (a BLAS pool would not survive it)
+        env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1",
+                   MKL_NUM_THREADS="1")
         try:
             self._proc = subprocess.Popen(
                 [sys.executable, "-c", "from quadfdi.orchestrator.plot_process import serve; "
                                        "serve()"],
-                stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                env=env)
         except OSError:  # no helper: the caller draws itself
             self._proc = None
 
-    def submit(self, function: str, recorder, out: str | Path, **kwargs: Any) -> bool:
-        """Send the job ``plots.<function>(recorder, out, **kwargs)``; False if the helper is
-        gone (then draw here)."""
+    def submit(self, function: str, recorder, out: str | Path, *,
+               columns: list[str] | None = None, **kwargs: Any) -> bool:
+        """Send the job ``plots.<function>(recorder, out, **kwargs)`` with the recorded
+        ``columns`` it reads (default all); False if the helper is gone (then draw here)."""
         if self._proc is None:
             return False
         try:
-            job = pickle.dumps((function, RecordedColumns(recorder), str(out), kwargs),
-                               protocol=pickle.HIGHEST_PROTOCOL)
-            self._proc.stdin.write(job)
+            pickle.dump((function, RecordedColumns(recorder, columns), str(out), kwargs),
+                        self._proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)
             self._proc.stdin.close()
             return True
         except (OSError, ValueError, pickle.PicklingError):
             self.close()
             return False
 
-    def result(self) -> list[Path] | None:
-        """The files the helper wrote, or None when it failed (draw here then)."""
+    def result(self, timeout: float | None = None) -> list[Path] | None:
+        """The files the helper wrote, or None when it failed or took longer than ``timeout``
+        s (default :data:`TIMEOUT`; draw here then)."""
         if self._proc is None:
             return None
+        proc = self._proc
+        timeout = TIMEOUT if timeout is None else timeout
         try:
-            status, payload = pickle.loads(self._proc.stdout.read())
+            proc.stdin = None  # closed by submit; communicate only reads
+            answer, _ = proc.communicate(timeout=timeout)
+            status, payload = pickle.loads(answer)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            status, payload = "error", f"the plot process took more than {timeout:g} s"
         except Exception:  # noqa: BLE001 - it died or said nothing readable
-            status, payload = "error", f"the plot process ended (exit {self._proc.poll()})"
+            status, payload = "error", f"the plot process ended (exit {proc.poll()})"
         self.close()
         if status != "ok":
             print(f"quadfdi: plots drawn in this process ({payload})", file=sys.stderr)
@@ -111,7 +130,8 @@ class PlotProcess:
             return
         for f in (proc.stdin, proc.stdout):
             try:
-                f.close()
+                if f is not None:
+                    f.close()
             except (OSError, ValueError):
                 pass
         try:

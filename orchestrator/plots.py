@@ -24,7 +24,7 @@ from typing import Sequence
 
 from .observers.recorder import Recorder
 
-__all__ = ["write_plots", "write_signal_plots", "FIGURES", "RESIDUAL_INDEX", "PANELS_PER_FIGURE",
+__all__ = ["write_plots", "write_signal_plots", "columns_used", "FIGURES", "RESIDUAL_INDEX", "PANELS_PER_FIGURE",
            "MAX_FIGURES"]
 
 #: the figures of :func:`write_plots`, in the order they are drawn
@@ -40,6 +40,19 @@ _LOST = 0.99
 # per line: the panels are about 750 px wide (6.8 in at 110 dpi), so 1000 buckets of a min and
 # a max give every pixel column its extremes; more points only cost drawing time
 _MAX_POINTS = 2000
+
+
+def columns_used(plant: str = "plant", trajectory: str = "trajectory",
+                 detector: str = "detector") -> list[str]:
+    """Every ``component.output`` :func:`write_plots` reads (what a helper process is sent)."""
+    names = [f"{plant}.pos[{i}]" for i in (1, 2, 3)] + [f"{trajectory}.pos_ref[{i}]"
+                                                        for i in (1, 2, 3)]
+    names += [f"{detector}.{n}" for n in ("flag1", "flag2", "fault")]
+    for i in RESIDUAL_INDEX.values():
+        names += [f"{detector}.{b}[{i}]" for b in ("residual", "bound_upper", "bound_lower")]
+    names += [f"{detector}.{b}[{i}]" for b in ("alpha_hat", "alpha_hat_ma") for i in range(1, 5)]
+    names += [f"{plant}.thrust[{i}]" for i in range(1, 5)]
+    return names + [f"{plant}.omega[3]", f"{plant}.eta_dot[3]"]
 
 
 def _envelope(t: Sequence[float], v: Sequence[float]):

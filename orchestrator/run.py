@@ -198,7 +198,11 @@ def _finish(path, out, plots, scenario, result, master, engine, method, summary,
                        gusts=gust_intervals(scenario.params.get("wind"), scenario.events,
                                             result.stop_time),
                        title=title, altitude=report.get("altitude"))
-        sent = helper is not None and job and helper.submit("write_plots", recorder, out, **job)
+        sent = False
+        if helper is not None and job:
+            from .plots import columns_used
+
+            sent = helper.submit("write_plots", recorder, out, columns=columns_used(), **job)
         write_csv(recorder, out / "results.csv")  # while the helper draws
         if plots:
             from .plots import write_plots, write_signal_plots

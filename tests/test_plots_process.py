@@ -67,7 +67,7 @@ def test_the_helper_draws_the_same_bytes(scenario, drawn_here, tmp_path, capsys)
     assert _children() <= before
 
 
-@pytest.mark.parametrize("broken", ["cannot start", "dies", "raises"])
+@pytest.mark.parametrize("broken", ["cannot start", "dies", "raises", "hangs"])
 def test_a_broken_helper_leaves_the_plots_to_the_run(scenario, drawn_here, tmp_path, capsys,
                                                      monkeypatch, broken):
     if broken == "cannot start":
@@ -76,11 +76,16 @@ def test_a_broken_helper_leaves_the_plots_to_the_run(scenario, drawn_here, tmp_p
         real = pp.subprocess.Popen
         monkeypatch.setattr(pp.subprocess, "Popen", lambda cmd, **kw: real(
             [cmd[0], "-c", "import sys; sys.stdin.buffer.read(); sys.exit(3)"], **kw))
-    else:
+    elif broken == "raises":
         real = pp.subprocess.Popen
         monkeypatch.setattr(pp.subprocess, "Popen", lambda cmd, **kw: real(
             [cmd[0], "-c", "import pickle, sys; sys.stdin.buffer.read(); "
                            "sys.stdout.buffer.write(pickle.dumps(('error', 'boom')))"], **kw))
+    else:
+        monkeypatch.setattr(pp, "TIMEOUT", 1.0)
+        real = pp.subprocess.Popen
+        monkeypatch.setattr(pp.subprocess, "Popen", lambda cmd, **kw: real(
+            [cmd[0], "-c", "import sys, time; sys.stdin.buffer.read(); time.sleep(60)"], **kw))
     before = _children()
     rep = run_scenario(scenario, engine="inprocess", out=tmp_path, quiet=True)
     assert rep["files"] == ["results.csv", "summary.json", *FIGURES]
@@ -89,7 +94,7 @@ def test_a_broken_helper_leaves_the_plots_to_the_run(scenario, drawn_here, tmp_p
     err = capsys.readouterr().err
     if broken != "cannot start":
         assert "plots drawn in this process" in err
-        assert ("exit 3" if broken == "dies" else "boom") in err
+        assert {"dies": "exit 3", "raises": "boom", "hangs": "more than 1 s"}[broken] in err
     assert _children() <= before
 
 
