@@ -409,6 +409,25 @@ static int ensure_python(const char *resources, char *why, size_t size)
         }                                                                              \
     } while (0)
 
+/* pythonfmu 0.7 keeps its interpreter state in a static std::shared_ptr<PyState>. At process exit
+   (or when its library is unloaded) the shared_ptr's destructor runs first (registered with
+   __cxa_atexit when the library was loaded) and then the library's destructor
+   (onLibraryUnload -> finalizePythonInterpreter) resets that already destroyed shared_ptr again:
+   it decrements the use count inside the freed control block. That write into freed memory now
+   and then corrupts the heap, and the process aborts at exit with glibc's "corrupted
+   double-linked list" (one cosim run in 40-60 here; valgrind shows the invalid access in every
+   run; NTNU-IHB/PythonFMU#228 reports the same abort). Resetting the shared_ptr once ourselves,
+   from an atexit handler registered after pythonfmu's own (so run before it, at exit or when
+   this layer is unloaded), leaves both of pythonfmu's calls an empty shared_ptr. The reset only
+   joins PyState's worker thread, which has already returned: the Python it would finalize is
+   the host's or ours, never its own. */
+static void (*g_inner_finalize)(void);
+
+static void reset_inner_state(void)
+{
+    if (g_inner_finalize) g_inner_finalize();
+}
+
 static int load_inner(char *why, size_t size)
 {
     char dir[PATH_MAX], path[PATH_MAX + 64];
@@ -431,6 +450,8 @@ static int load_inner(char *why, size_t size)
     BIND(SetRealInputDerivatives); BIND(GetRealOutputDerivatives); BIND(DoStep);
     BIND(GetStatus); BIND(GetRealStatus); BIND(GetIntegerStatus); BIND(GetBooleanStatus);
     BIND(GetStringStatus);
+    *(void **)(&g_inner_finalize) = dlsym(inner, "finalizePythonInterpreter");
+    if (g_inner_finalize) atexit(reset_inner_state);
     return 0;
 }
 
