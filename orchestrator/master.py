@@ -223,8 +223,7 @@ class Master:
             err = e if isinstance(e, SlaveError) else SlaveError(self._failing, t0, _text(e))
             result = RunResult("failed", 0, t0, error=err)
         if result is None:
-            loop = self._loop if max(self.factors) == 1 else self._loop_multirate
-            result = loop(n_steps, manipulator, outs, observers)
+            result = self._loop(n_steps, manipulator, outs, observers)
         self._terminate()
         result.wall_time = _time.perf_counter() - wall0
         for ob in observers:
@@ -264,46 +263,63 @@ class Master:
             except Exception:  # noqa: BLE001 - terminate must not hide the run's own result
                 pass
 
+    def _schedule(self, steppers: list, getters: list, setters: list) -> tuple[int, list]:
+        """Jacobi's work per step: ``(cycle, phases)``, the phase of step k being
+        ``phases[k % cycle]`` = (who steps: (index, do_step, factor); whose outputs are read:
+        (index, get_all_outputs); the batches copied: (destination, [(source, output)], input
+        indices, set_inputs)). Single-rate the cycle is 1: every slave steps, every output is
+        read, one batch per destination. Multi-rate (see the module docstring) a slave with
+        factor n steps when k % n == 0, is read when (k + 1) % n == 0, and a connection is
+        copied when (k + 1) % lcm(n_s, n_d) == 0; the cycle is the lcm of the factors."""
+        fac = self.factors
+        batches: dict[tuple[int, int], tuple[list, list]] = {}
+        for s, d, pos, dst in self._groups:  # one batch per (transfer period, destination)
+            pairs, idx = batches.setdefault((math.lcm(fac[s], fac[d]), d), ([], []))
+            pairs.extend((s, p) for p in pos)
+            idx.extend(dst)
+        transfers = [(period, d, pairs, idx, setters[d])
+                     for (period, d), (pairs, idx) in sorted(batches.items())]
+        cycle = math.lcm(*fac)
+        everyone = range(len(self.slaves))
+        phases = [([(who, steppers[who], fac[who]) for who in everyone if r % fac[who] == 0],
+                   [(who, getters[who]) for who in everyone if (r + 1) % fac[who] == 0],
+                   [tr[1:] for tr in transfers if (r + 1) % tr[0] == 0])
+                  for r in range(cycle)]
+        return cycle, phases
+
     def _loop(self, n_steps: int, manipulator: ScenarioManipulator, outs: list,
               observers: Sequence[Observer]) -> RunResult:
         slaves = self.slaves
-        n = len(slaves)
         dt, t0 = self.step_size, self.start_time
         steppers = [s.do_step for s in slaves]
         getters = [s.get_all_outputs for s in slaves]
         setters = [s.set_inputs for s in slaves]
         mods = manipulator.mods  # per slave: input index -> (is_override, value)
         modified = manipulator.modified
-        groups = [(s, d, pos, dst, setters[d]) for s, d, pos, dst in self._groups]
-        by_dest: dict[int, tuple[list, list]] = {}
-        for s, d, pos, dst in self._groups:
-            pairs, idx = by_dest.setdefault(d, ([], []))
-            pairs.extend((s, p) for p in pos)
-            idx.extend(dst)
-        inbound = [(d, pairs, idx, setters[d]) for d, (pairs, idx) in sorted(by_dest.items())]
         seidel = self.method == GAUSS_SEIDEL
         if seidel:
             by_source: list[list] = [[] for _ in slaves]
-            for g in groups:
-                by_source[g[0]].append(g)
+            for s, d, pos, dst in self._groups:
+                by_source[s].append((s, d, pos, dst, setters[d]))
             sequence = [(who, steppers[who], getters[who], by_source[who]) for who in self.order]
+        else:
+            cycle, phases = self._schedule(steppers, getters, setters)
         observe = [ob.observe for ob in observers]
         for f in observe:
             reason = f(0, t0, outs)
             if reason:
                 return RunResult("crashed", 0, t0, reason=reason)
         next_ev = manipulator.next_step
-        slave_range = range(n)
         who = 0
         # libcosim's clock: an integer count of nanoseconds, t_k = (t0 + k step) ns / 1e9 and each
-        # step t_{k+1} - t_k, so both masters hand the FMUs the very same doubles
+        # step t_{k+1} - t_k (a slave with factor n: t_{k+n} - t_k), so both masters hand the
+        # FMUs the very same doubles
         ns, t0_ns = round(dt * 1e9), round(t0 * 1e9)
         t_next = t0_ns / 1e9
         stop = None  # a termination request by a slave that completed the step
         for k in range(n_steps):
             t = t_next
             t_next = (t0_ns + (k + 1) * ns) / 1e9
-            h = t_next - t
             try:
                 if k == next_ev:
                     try:
@@ -312,6 +328,7 @@ class Master:
                         who = manipulator.last
                     next_ev = manipulator.next_step
                 if seidel:
+                    h = t_next - t
                     for who, step, get, out_groups in sequence:
                         try:
                             step(t, h)
@@ -328,17 +345,18 @@ class Master:
                                 vals = modified(m, dst, vals)
                             setter(dst, vals)
                 else:
-                    for who in slave_range:
+                    stepping, reading, copying = phases[k % cycle]
+                    for who, step, n in stepping:
                         try:
-                            steppers[who](t, h)
+                            step(t, (t_next if n == 1 else (t0_ns + (k + n) * ns) / 1e9) - t)
                         except TerminationRequested as e:
                             if not e.step_completed:
                                 raise
                             stop = stop or e
-                    for who in slave_range:
-                        outs[who] = getters[who]()
-                    # one set_inputs per destination: every connected input in one batch
-                    for who, pairs, dst, setter in inbound:
+                    for who, get in reading:
+                        outs[who] = get()
+                    # one set_inputs per destination (and transfer period): a batch each
+                    for who, pairs, dst, setter in copying:
                         vals = [outs[src][p] for src, p in pairs]
                         m = mods[who]
                         if m:
@@ -350,86 +368,6 @@ class Master:
                 err = e if isinstance(e, SlaveError) else SlaveError(slaves[who].name, t, _text(e))
                 return RunResult("failed", k, t, error=err)
             k1 = k + 1
-            t1 = t_next
-            for f in observe:
-                reason = f(k1, t1, outs)
-                if reason:
-                    return RunResult("crashed", k1, t1, reason=reason)
-            if stop is not None:
-                return RunResult("completed", k1, t1, reason=str(stop))
-        return RunResult("completed", n_steps, (t0_ns + n_steps * ns) / 1e9)
-
-    def _loop_multirate(self, n_steps: int, manipulator: ScenarioManipulator, outs: list,
-                        observers: Sequence[Observer]) -> RunResult:
-        """Jacobi with per-slave step factors (see the module docstring)."""
-        slaves = self.slaves
-        fac = self.factors
-        dt, t0 = self.step_size, self.start_time
-        steppers = [s.do_step for s in slaves]
-        getters = [s.get_all_outputs for s in slaves]
-        setters = [s.set_inputs for s in slaves]
-        mods = manipulator.mods
-        modified = manipulator.modified
-        # one batch per (destination, transfer period): period = lcm of both ends' factors
-        batches: dict[tuple[int, int], tuple[list, list]] = {}
-        for s, d, pos, dst in self._groups:
-            pairs, idx = batches.setdefault((math.lcm(fac[s], fac[d]), d), ([], []))
-            pairs.extend((s, p) for p in pos)
-            idx.extend(dst)
-        transfers = [(period, d, pairs, idx, setters[d])
-                     for (period, d), (pairs, idx) in sorted(batches.items())]
-        # the schedule repeats every lcm of the factors: per phase r = k mod L, who steps
-        # (k % n == 0), whose outputs are read and which batches are copied ((k + 1) % n == 0)
-        cycle = math.lcm(*fac)
-        schedule = []
-        everyone = range(len(slaves))
-        for r in range(cycle):
-            schedule.append((
-                [(who, steppers[who], fac[who]) for who in everyone if r % fac[who] == 0],
-                [(who, getters[who]) for who in everyone if (r + 1) % fac[who] == 0],
-                [tr[1:] for tr in transfers if (r + 1) % tr[0] == 0]))
-        observe = [ob.observe for ob in observers]
-        for f in observe:
-            reason = f(0, t0, outs)
-            if reason:
-                return RunResult("crashed", 0, t0, reason=reason)
-        next_ev = manipulator.next_step
-        who = 0
-        ns, t0_ns = round(dt * 1e9), round(t0 * 1e9)
-        t_next = t0_ns / 1e9
-        stop = None
-        for k in range(n_steps):
-            t = t_next
-            t_next = (t0_ns + (k + 1) * ns) / 1e9
-            k1 = k + 1
-            try:
-                if k == next_ev:
-                    try:
-                        manipulator.step_commencing(k, outs)
-                    finally:
-                        who = manipulator.last
-                    next_ev = manipulator.next_step
-                stepping, reading, copying = schedule[k % cycle]
-                for who, step, n in stepping:
-                    try:
-                        step(t, (t_next if n == 1 else (t0_ns + (k + n) * ns) / 1e9) - t)
-                    except TerminationRequested as e:
-                        if not e.step_completed:
-                            raise
-                        stop = stop or e
-                for who, get in reading:
-                    outs[who] = get()
-                for who, pairs, dst, setter in copying:
-                    vals = [outs[src][p] for src, p in pairs]
-                    m = mods[who]
-                    if m:
-                        vals = modified(m, dst, vals)
-                    setter(dst, vals)
-            except TerminationRequested as e:
-                return RunResult("completed", k, t, reason=str(e))
-            except Exception as e:  # noqa: BLE001 - any slave failure ends the run as 'failed'
-                err = e if isinstance(e, SlaveError) else SlaveError(slaves[who].name, t, _text(e))
-                return RunResult("failed", k, t, error=err)
             for f in observe:
                 reason = f(k1, t_next, outs)
                 if reason:
