@@ -54,9 +54,6 @@ class RecordedColumns:
         self.types = [k for _, k in pairs]
         self._arrays = {n: recorder.array(n) for n in self.names}
 
-    def array(self, name: str):
-        return self._arrays.get(name)
-
     def column(self, name: str):
         from .observers.recorder import _typed
 
@@ -139,12 +136,6 @@ class PlotProcess:
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
 
 
 def serve() -> None:

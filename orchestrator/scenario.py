@@ -73,11 +73,12 @@ from .errors import InputFileError
 from .paths import SYSTEM_DIR
 from .system.ssd import SystemStructure, check_connectors, load_ssd, relative_source
 from .system.ssv import apply_parameter_sets, check_parameter_sets, load_ssv
+from .system.stepsizes import multirate_factors
 from .system.variables import NUMERIC_TYPES, VariableTable, check_value, project_component
 
 __all__ = ["DEFAULT_SYSTEM", "ACTIONS", "MAX_FILE_BYTES", "MAX_DEPTH", "Event", "Scenario",
-           "load_scenario", "multirate_factors", "read_mapping", "element_tables", "check_record",
-           "check_system", "connector_problems"]
+           "load_scenario", "read_mapping", "element_tables", "check_record", "check_system",
+           "connector_problems"]
 
 #: the project's own system (``ssp/``)
 DEFAULT_SYSTEM = SYSTEM_DIR
@@ -264,26 +265,6 @@ def load_scenario(path: str | Path,
                     seed=seed, system_path=system_path, system=system, classes=classes,
                     bound=bound, tables=tables, fmus=fmus, record=record,
                     step_factors=step_factors)
-
-
-def multirate_factors(system: SystemStructure, step: float) -> dict[str, int]:
-    """``{element: n}`` for each element whose ``osp:StepSizeHint`` is n > 1 base steps (n = 1 is
-    left out); InputFileError for a step size that is not a whole multiple of ``step`` (libcosim
-    would round it down with a warning; we refuse rather than run another system)."""
-    base_ns = round(step * 1e9)
-    out = {}
-    for el in system.elements:
-        if el.step_size is None:
-            continue
-        own_ns = round(el.step_size * 1e9)
-        n, rest = divmod(own_ns, base_ns)
-        if n < 1 or rest:
-            line = f" (line {el.step_size_line})" if el.step_size_line else ""
-            raise InputFileError(system.file, f"{el.name}: osp:StepSizeHint value{line}",
-                                 el.step_size, f"a whole multiple of the base step {step:g} s")
-        if n > 1:
-            out[el.name] = n
-    return out
 
 
 def _system_path(file: Path, data: dict) -> Path:

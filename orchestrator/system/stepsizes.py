@@ -9,11 +9,12 @@
       </ssd:Annotations>
     </ssd:Component>
 
-:func:`with_step_sizes` writes (or replaces, or with ``None`` removes) it for named components and
-returns the new document; :func:`write_system` copies a system folder (the SSD and every file it
-binds) with such step sizes into another folder. Our master and libcosim then step that component
-every n base steps (:mod:`..master`); ``quadfdi ssp --step-size trajectory=0.01`` packs such a
-system into an archive.
+:func:`multirate_factors` turns the hints of a loaded system into whole numbers of base steps (and
+refuses one that is not); :func:`with_step_sizes` writes (or replaces, or with ``None`` removes) it
+for named components and returns the new document; :func:`write_system` copies a system folder
+(the SSD and every file it binds) with such step sizes into another folder. Our master and
+libcosim then step that component every n base steps (:mod:`..master`); ``quadfdi ssp
+--step-size trajectory=0.01`` packs such a system into an archive.
 """
 from __future__ import annotations
 
@@ -24,12 +25,32 @@ from typing import Mapping
 from lxml import etree
 
 from ..errors import InputFileError
-from .ssd import SSD_FILE, load_ssd, locate_ssd, relative_source
+from .ssd import SSD_FILE, SystemStructure, load_ssd, locate_ssd, relative_source
 from .xmlread import OSP, OSP_NS, SSC, SSD
 
-__all__ = ["parse_step_size", "with_step_sizes", "write_system"]
+__all__ = ["multirate_factors", "parse_step_size", "with_step_sizes", "write_system"]
 
 _OSP_TYPE = "com.opensimulationplatform"
+
+
+def multirate_factors(system: SystemStructure, step: float) -> dict[str, int]:
+    """``{element: n}`` for each element whose ``osp:StepSizeHint`` is n > 1 base steps (n = 1 is
+    left out); InputFileError for a step size that is not a whole multiple of ``step`` (libcosim
+    would round it down with a warning; we refuse rather than run another system)."""
+    base_ns = round(step * 1e9)
+    out = {}
+    for el in system.elements:
+        if el.step_size is None:
+            continue
+        own_ns = round(el.step_size * 1e9)
+        n, rest = divmod(own_ns, base_ns)
+        if n < 1 or rest:
+            line = f" (line {el.step_size_line})" if el.step_size_line else ""
+            raise InputFileError(system.file, f"{el.name}: osp:StepSizeHint value{line}",
+                                 el.step_size, f"a whole multiple of the base step {step:g} s")
+        if n > 1:
+            out[el.name] = n
+    return out
 
 
 def parse_step_size(text: str) -> tuple[str, float]:
