@@ -48,7 +48,7 @@ from quadfdi.orchestrator.errors import SlaveError
 from quadfdi.orchestrator.libcosim_reference import LibcosimRun, assemble_system
 from quadfdi.orchestrator.run import run_scenario
 from quadfdi.orchestrator.scenario import load_scenario
-from quadfdi.orchestrator.system.stepsizes import parse_step_size, write_system
+from quadfdi.orchestrator.system.stepsizes import step_size_argument, write_system
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import baseline  # noqa: E402  (benchmarks/baseline.py)
@@ -241,7 +241,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=2, help="runs per tree with --baseline (2)")
     ap.add_argument("--skip-libcosim", action="store_true", help="no libcosim run")
     ap.add_argument("--step-size", action="append", default=[], metavar="NAME=S",
-                    type=_step_size, help="also run a multi-rate copy: NAME steps every S "
+                    type=step_size_argument, help="also run a multi-rate copy: NAME steps every S "
                     "seconds (repeatable), e.g. trajectory=0.01")
     args = ap.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="quadfdi-bench-"))
@@ -277,13 +277,6 @@ def main(argv=None) -> int:
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return 0
-
-
-def _step_size(text: str):
-    try:
-        return parse_step_size(text)
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def compare(ref: str, repeat: int, scenario: Path, fmu_dir: Path, work: Path) -> None:

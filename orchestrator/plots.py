@@ -24,8 +24,8 @@ from typing import Sequence
 
 from .observers.recorder import Recorder
 
-__all__ = ["write_plots", "write_signal_plots", "columns_used", "FIGURES", "RESIDUAL_INDEX", "PANELS_PER_FIGURE",
-           "MAX_FIGURES"]
+__all__ = ["write_plots", "write_signal_plots", "columns_used", "FIGURES", "RESIDUAL_INDEX",
+           "PANELS_PER_FIGURE", "MAX_FIGURES"]
 
 #: the figures of :func:`write_plots`, in the order they are drawn
 FIGURES = ("flight_path.png", "fault_flags.png", "residuals.png", "fault_estimates.png",

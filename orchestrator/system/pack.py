@@ -22,7 +22,7 @@ from typing import Mapping
 from ..errors import InputFileError
 from ..paths import SYSTEM_DIR
 from .ssd import SSD_FILE, load_ssd, relative_source
-from .stepsizes import parse_step_size, with_step_sizes
+from .stepsizes import step_size_argument, with_step_sizes
 
 __all__ = ["pack_ssp", "create_command_parser", "command"]
 
@@ -86,21 +86,13 @@ def create_command_parser(parser) -> None:
                         help="archive to write (default: %(default)s)")
     parser.add_argument("--allow-missing-fmus", action="store_true",
                         help="leave out FMUs that are not built instead of failing")
-    parser.add_argument("--step-size", action="append", default=[], type=_step_size,
+    parser.add_argument("--step-size", action="append", default=[], type=step_size_argument,
                         metavar="COMPONENT=SECONDS",
                         help="that component steps at this multiple of the base step (the "
                              "SSD's osp:StepSizeHint, read by libcosim and our master); repeat "
                              "for several, e.g. --step-size trajectory=0.01 --step-size "
                              "wind=0.01")
     parser.set_defaults(command=command)
-
-
-def _step_size(text: str) -> tuple[str, float]:
-    import argparse
-    try:
-        return parse_step_size(text)
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def command(args) -> int:

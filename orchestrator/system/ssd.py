@@ -13,8 +13,8 @@ libcosim reads them in that order), parameter bindings (``ssd:ParameterBindings`
 ``<ssd:Annotations><ssc:Annotation type="com.opensimulationplatform"><osp:StepSizeHint
 value="0.01"/></ssc:Annotation></ssd:Annotations>`` (:attr:`Element.step_size`: the component
 steps at that multiple of the base step, see :mod:`..master`). Nested systems, signal
-dictionaries, parameter mappings, binding prefixes and connection transformations are refused with an
-:class:`InputFileError` rather than ignored. Documents with a DOCTYPE (and so any entity
+dictionaries, parameter mappings, binding prefixes and connection transformations are refused
+with an :class:`InputFileError` rather than ignored. Documents with a DOCTYPE (and so any entity
 declaration) are refused before use; the parser never resolves entities nor touches the network.
 
 An ``.ssp`` archive is extracted safely (:func:`.archive.open_ssp`) into a temporary folder that

@@ -28,7 +28,8 @@ from ..errors import InputFileError
 from .ssd import SSD_FILE, SystemStructure, load_ssd, locate_ssd, relative_source
 from .xmlread import OSP, OSP_NS, SSC, SSD
 
-__all__ = ["multirate_factors", "parse_step_size", "with_step_sizes", "write_system"]
+__all__ = ["multirate_factors", "parse_step_size", "step_size_argument", "with_step_sizes",
+           "write_system"]
 
 _OSP_TYPE = "com.opensimulationplatform"
 
@@ -64,6 +65,17 @@ def parse_step_size(text: str) -> tuple[str, float]:
         raise ValueError(f"--step-size {text!r} is not allowed: COMPONENT=SECONDS with a step "
                          "> 0, e.g. trajectory=0.01")
     return name, seconds
+
+
+def step_size_argument(text: str) -> tuple[str, float]:
+    """:func:`parse_step_size` as an argparse ``type`` (a bad value: argparse's own one-line
+    refusal, exit 2)."""
+    import argparse
+
+    try:
+        return parse_step_size(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def with_step_sizes(ssd: str | Path, step_sizes: Mapping[str, float | None]) -> bytes:
