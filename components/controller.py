@@ -54,6 +54,11 @@ class ControllerParams(ModelParams):
     ki_xy: float = param(1.5, "1/s2", "integral slope of the x, y sliding surfaces", 0.0)
     ki_z: float = param(3.0, "1/s2", "integral slope of the z sliding surface", 0.0)
     int_max_pos: float = param(2.0, "m/s2", "bound on the integral term of the outer loop", 0.0)
+    lambda_xy_fault: float = param(1.9, "1/s", "fault mode: sliding-surface slope lambda_x = "
+                                   "lambda_y", 0.0, lo_open=True)
+    rho_xy_fault: float = param(6.0, "m/s2", "fault mode: switching gain rho_x = rho_y", 0.0)
+    ki_xy_fault: float = param(1.9, "1/s2", "fault mode: integral slope of the x, y sliding "
+                               "surfaces", 0.0)
     tilt_max: float = param(0.6, "rad", "largest commanded tilt", 0.0, 1.4, lo_open=True)
     acc_ref_tau: float = param(0.5, "s", "time constant of the low-pass on the reference "
                                "acceleration (0: none)", 0.0, 10.0)
@@ -158,6 +163,7 @@ class Controller(Component):
         "eta_des": ("pos", "vel", "pos_ref", "vel_ref", "acc_ref", "eta[3]", "fault", "rotor",
                     "mass", "g", "drag_x", "drag_y", "drag_z", "lambda_xy", "lambda_z",
                     "rho_xy", "rho_z", "eps_xy", "eps_z", "ki_xy", "ki_z", "int_max_pos",
+                    "lambda_xy_fault", "rho_xy_fault", "ki_xy_fault",
                     "tilt_max", "tilt_max_fault", "alpha_hat", "fault_law", "recover"),
         "eta_des[3]": ("yaw_ref", "eta[3]", "fault", "rotor", "alpha_hat", "fault_law",
                        "recover"),
@@ -244,8 +250,9 @@ class Controller(Component):
             pf = list(pm)
         self.est = [pf, vf]
 
-    def _desired_force(self, tilt_max: float):
-        """Desired force (NED), N, from the position SMC (eqs. 11-16) plus known drag."""
+    def _desired_force(self, tilt_max: float, fault: bool = False):
+        """Desired force (NED), N, from the position SMC (eqs. 11-16) plus known drag; in fault
+        mode (``fault``) with the horizontal gains of the fault mode."""
         p = self.params
         u = self.u
         if self.est is None:
@@ -258,8 +265,12 @@ class Controller(Component):
         for i in range(3):
             e = pos[i] - u[IN.pos_ref + i]
             ed = vel[i] - u[IN.vel_ref + i]
-            lam, ki, rho, eps = ((p.lambda_z, p.ki_z, p.rho_z, p.eps_z) if i == 2
-                                 else (p.lambda_xy, p.ki_xy, p.rho_xy, p.eps_xy))
+            if i == 2:
+                lam, ki, rho, eps = p.lambda_z, p.ki_z, p.rho_z, p.eps_z
+            elif fault:
+                lam, ki, rho, eps = p.lambda_xy_fault, p.ki_xy_fault, p.rho_xy_fault, p.eps_xy
+            else:
+                lam, ki, rho, eps = p.lambda_xy, p.ki_xy, p.rho_xy, p.eps_xy
             ie = _clip(ki * integ[i], p.int_max_pos)
             s = ed + lam * e + ie  # eqs. (11)-(13) with an integral term
             acc = u[IN.acc_ref + i] if self.acc is None else self.acc[i]
@@ -337,7 +348,7 @@ class Controller(Component):
         tilt_max = p.tilt_max if mode == 0 else p.tilt_max_fault
         mode_in = mode
         mode = lost
-        fx, fy, fz = self._desired_force(tilt_max)
+        fx, fy, fz = self._desired_force(tilt_max, mode_in != 0)
         fn = math.sqrt(fx * fx + fy * fy + fz * fz)
         # desired body z axis (down) in NED, and its components in the yaw-turned frame (eq. 19)
         bx, by, bz = -fx / fn, -fy / fn, -fz / fn

@@ -41,14 +41,17 @@ class Window:
 
 
 def decide(fault: int, rotor: int, normal_time: float, flag1: int, flag2: int, alpha_hat,
-           dt: float, pullback: float, isolation_threshold: float):
+           dt: float, pullback: float, isolation_threshold: float,
+           isolation_margin: float = 0.0):
     """Table 1 and the isolation rule: the next (fault, rotor, normal_time, cleared).
 
     A flag at 0 sets the decision to fault; both flags at 1 for ``pullback`` seconds clear it
     (``cleared`` tells the caller to reset the flag history). While the decision says fault and
     no rotor is isolated yet, the rotor with the largest estimate is isolated once that estimate
-    reaches ``isolation_threshold`` (the paper: "take the biggest component of the estimated
-    fault"); it stays isolated until the decision is cleared.
+    reaches ``isolation_threshold`` and leads every other estimate by at least
+    ``isolation_margin`` (the paper: "take the biggest component of the estimated fault"; the
+    margin tells one rotor's loss from a gust, which moves two or more estimates together); it
+    stays isolated until the decision is cleared.
     """
     cleared = False
     if fault == 0:
@@ -62,6 +65,8 @@ def decide(fault: int, rotor: int, normal_time: float, flag1: int, flag2: int, a
         normal_time = 0.0
     if fault == 1 and rotor == 0:
         best = max(range(4), key=lambda i: alpha_hat[i])
-        if alpha_hat[best] >= isolation_threshold:
+        top = alpha_hat[best]
+        if top >= isolation_threshold and all(
+                top - alpha_hat[i] >= isolation_margin for i in range(4) if i != best):
             rotor = best + 1
     return fault, rotor, normal_time, cleared

@@ -116,8 +116,11 @@ class DetectorParams(ModelParams):
                                  "eq. (42) (0: the torques alone)", 0.0, 1.0)
     # Table 1 and isolation
     pullback: float = param(0.5, "s", "both flags normal this long clears the decision", 0.0)
-    isolation_threshold: float = param(0.8, "1", "alpha_hat that isolates a rotor", 0.0, 1.0,
+    isolation_threshold: float = param(0.65, "1", "alpha_hat that isolates a rotor (when it "
+                                       "leads the others by isolation_margin)", 0.0, 1.0,
                                        lo_open=True)
+    isolation_margin: float = param(0.3, "1", "lead of the isolated rotor's alpha_hat over every "
+                                    "other rotor's", 0.0, 1.0)
     # the sensor specification (never the noise realization): noise floors and the delay
     sigma_eta: tuple = param(MOCAP.sigma_eta, "rad", "specified noise of the measured Euler "
                              "angles", 0.0, 1.0)
@@ -430,7 +433,7 @@ class FaultDetector(Component):
         self.flag2 = 0 if max(alpha_ma) > p.threshold2 else 1
         self.fault, self.rotor, self.normal_time, cleared = decide(
             self.fault, self.rotor, self.normal_time, self.flag1, self.flag2, self.alpha, dt,
-            p.pullback, p.isolation_threshold)
+            p.pullback, p.isolation_threshold, p.isolation_margin)
         if cleared:
             w["f1"] = Window(w["f1"].n, 1.0)  # "reset Flag1 = Flag2 = 1"
         self.y = (r + upper + lower + list(self.alpha) + alpha_ma

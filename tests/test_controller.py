@@ -97,6 +97,24 @@ def test_yaw_transformation_turns_the_targets():
     assert c.get("eta_des[1]") < -0.01  # north is to the left: roll left
 
 
+def test_fault_mode_has_its_own_horizontal_gains():
+    """The outer loop flies on lambda_xy_fault, ki_xy_fault, rho_xy_fault once a rotor is
+    isolated and on the normal gains otherwise: the same position error asks for a different
+    tilt only in fault mode, and the fault gains do not touch the normal mode."""
+    def tilt(fault, **gains):
+        c = Controller(with_values(ControllerParams(), gains))
+        c.u[IDX["pos[3]"]] = c.u[IDX["pos_ref[3]"]] = -2.0
+        c.u[IDX["pos_ref[1]"]] = 0.1
+        c.u[IDX["fault"]], c.u[IDX["rotor"]] = (1, 2) if fault else (0, 0)
+        c.step(0.0, 1e-3)
+        assert c.get("mode") == (2 if fault else 0)
+        return c.get("eta_des[2]")
+
+    soft = {"lambda_xy_fault": 1.0, "rho_xy_fault": 2.0, "ki_xy_fault": 1.0}
+    assert tilt(False) == tilt(False, **soft)
+    assert tilt(True) < tilt(True, **soft) < 0.0  # a target ahead: nose down, less when soft
+
+
 @pytest.mark.parametrize("law", [0, 1, 2])
 def test_fault_mode_gives_up_the_isolated_rotor(law):
     c = Controller(with_values(ControllerParams(), {"fault_law": law}))

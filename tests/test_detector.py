@@ -127,6 +127,19 @@ def test_isolation_rule():
     assert decide(1, 3, 0.4999, 1, 1, a, 1e-3, 0.5, 0.8)[:2] == (0, 0)
 
 
+@pytest.mark.parametrize("alpha_hat,expect", [
+    ((0.1, 0.66, 0.05, 0.2), 2),     # above the threshold, 0.46 ahead of the next
+    ((0.1, 0.66, 0.05, 0.35), 2),    # just past the margin
+    ((0.1, 0.66, 0.05, 0.37), 0),    # a second estimate close behind (a gust moves two)
+    ((0.1, 0.64, 0.05, 0.0), 0),     # below the threshold
+    ((0.45, 0.9, 0.6, 0.3), 2),      # far above, ahead of all by at least the margin
+])
+def test_isolation_margin(alpha_hat, expect):
+    """One rotor is isolated only when its estimate is past the threshold and leads every
+    other estimate by the margin."""
+    assert decide(1, 0, 0.0, 0, 1, alpha_hat, 1e-3, 0.5, 0.65, 0.3)[1] == expect
+
+
 def test_state_round_trip():
     det = FaultDetector()
     det.reset()
