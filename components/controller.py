@@ -59,6 +59,11 @@ class ControllerParams(ModelParams):
     rho_xy_fault: float = param(6.0, "m/s2", "fault mode: switching gain rho_x = rho_y", 0.0)
     ki_xy_fault: float = param(1.9, "1/s2", "fault mode: integral slope of the x, y sliding "
                                "surfaces", 0.0)
+    fault_gain_spin: float = param(15.0, "rad/s", "fault mode: the horizontal fault-mode gains "
+                                   "hold up to this yaw rate", 0.0)
+    fault_gain_fade: float = param(10.0, "rad/s", "fault mode: the range of yaw rate above "
+                                   "fault_gain_spin over which they fade to the normal-mode ones",
+                                   0.0, lo_open=True)
     tilt_max: float = param(0.6, "rad", "largest commanded tilt", 0.0, 1.4, lo_open=True)
     acc_ref_tau: float = param(0.5, "s", "time constant of the low-pass on the reference "
                                "acceleration (0: none)", 0.0, 10.0)
@@ -163,7 +168,8 @@ class Controller(Component):
         "eta_des": ("pos", "vel", "pos_ref", "vel_ref", "acc_ref", "eta[3]", "fault", "rotor",
                     "mass", "g", "drag_x", "drag_y", "drag_z", "lambda_xy", "lambda_z",
                     "rho_xy", "rho_z", "eps_xy", "eps_z", "ki_xy", "ki_z", "int_max_pos",
-                    "lambda_xy_fault", "rho_xy_fault", "ki_xy_fault",
+                    "lambda_xy_fault", "rho_xy_fault", "ki_xy_fault", "fault_gain_spin",
+                    "fault_gain_fade", "eta_dot[3]",
                     "tilt_max", "tilt_max_fault", "alpha_hat", "fault_law", "recover"),
         "eta_des[3]": ("yaw_ref", "eta[3]", "fault", "rotor", "alpha_hat", "fault_law",
                        "recover"),
@@ -250,6 +256,19 @@ class Controller(Component):
             pf = list(pm)
         self.est = [pf, vf]
 
+    def _fault_gain_weight(self) -> float:
+        """How much of the fault-mode horizontal gains the outer loop flies on: all of them up
+        to a measured yaw rate of ``fault_gain_spin``, none from ``fault_gain_spin +
+        fault_gain_fade`` on (there the thrust axis' phase lag leaves them too little margin),
+        linear between."""
+        p = self.params
+        r = abs(self.u[IN.eta_dot + 2] if self.rates is None else self.rates[0][2])
+        if r <= p.fault_gain_spin:
+            return 1.0
+        if r >= p.fault_gain_spin + p.fault_gain_fade:
+            return 0.0
+        return (p.fault_gain_spin + p.fault_gain_fade - r) / p.fault_gain_fade
+
     def _desired_force(self, tilt_max: float, fault: bool = False):
         """Desired force (NED), N, from the position SMC (eqs. 11-16) plus known drag; in fault
         mode (``fault``) with the horizontal gains of the fault mode."""
@@ -268,7 +287,11 @@ class Controller(Component):
             if i == 2:
                 lam, ki, rho, eps = p.lambda_z, p.ki_z, p.rho_z, p.eps_z
             elif fault:
-                lam, ki, rho, eps = p.lambda_xy_fault, p.ki_xy_fault, p.rho_xy_fault, p.eps_xy
+                w = self._fault_gain_weight()
+                lam = p.lambda_xy + w * (p.lambda_xy_fault - p.lambda_xy)
+                ki = p.ki_xy + w * (p.ki_xy_fault - p.ki_xy)
+                rho = p.rho_xy + w * (p.rho_xy_fault - p.rho_xy)
+                eps = p.eps_xy
             else:
                 lam, ki, rho, eps = p.lambda_xy, p.ki_xy, p.rho_xy, p.eps_xy
             ie = _clip(ki * integ[i], p.int_max_pos)

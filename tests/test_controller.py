@@ -100,10 +100,12 @@ def test_yaw_transformation_turns_the_targets():
 def test_fault_mode_has_its_own_horizontal_gains():
     """The outer loop flies on lambda_xy_fault, ki_xy_fault, rho_xy_fault once a rotor is
     isolated and on the normal gains otherwise: the same position error asks for a different
-    tilt only in fault mode, and the fault gains do not touch the normal mode."""
-    def tilt(fault, **gains):
+    tilt only in fault mode, and the fault gains do not touch the normal mode; at a high yaw
+    rate they give way to the normal ones."""
+    def tilt(fault, spin=0.0, **gains):
         c = Controller(with_values(ControllerParams(), gains))
         c.u[IDX["pos[3]"]] = c.u[IDX["pos_ref[3]"]] = -2.0
+        c.u[IDX["eta_dot[3]"]] = spin
         c.u[IDX["pos_ref[1]"]] = 0.1
         c.u[IDX["fault"]], c.u[IDX["rotor"]] = (1, 2) if fault else (0, 0)
         c.step(0.0, 1e-3)
@@ -113,6 +115,12 @@ def test_fault_mode_has_its_own_horizontal_gains():
     soft = {"lambda_xy_fault": 1.0, "rho_xy_fault": 2.0, "ki_xy_fault": 1.0}
     assert tilt(False) == tilt(False, **soft)
     assert tilt(True) < tilt(True, **soft) < 0.0  # a target ahead: nose down, less when soft
+    # they fade out with the spin: all of them up to fault_gain_spin (15 rad/s), none from 25
+    assert tilt(True, 14.0) == tilt(True, 14.0, rho_xy=2.0)
+    assert tilt(True, 14.0) < tilt(True, 14.0, **soft)
+    assert tilt(True, -26.0) == tilt(True, -26.0, **soft)
+    assert tilt(True, -26.0) != tilt(True, -26.0, rho_xy=2.0)
+    assert tilt(True, 14.0) < tilt(True, 20.0) < tilt(True, 26.0)
 
 
 @pytest.mark.parametrize("law", [0, 1, 2])
