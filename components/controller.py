@@ -8,7 +8,8 @@ eq. (7) and adds the sigmoid switching term; four rotors are allocated through t
 eq. (4) with yaw given up first when a rotor saturates.
 
 Fault mode (``rotor`` isolated by the detector while ``fault`` = 1; the laws are in
-:mod:`.fault_laws`), ``fault_law``:
+:mod:`.fault_laws`; the outer loop's horizontal gains are its own while the spin is slow),
+``fault_law``:
 
 * 2 (default), two-rotor flight: the isolated rotor and the one opposite it are off, yaw is
   released, the other diagonal's pair holds the thrust axis with an LQR scheduled on the yaw rate
@@ -281,19 +282,17 @@ class Controller(Component):
         out = []
         integ = self.integ
         err = self._err
+        if fault:
+            w = self._fault_gain_weight()
+            xy = (p.lambda_xy + w * (p.lambda_xy_fault - p.lambda_xy),
+                  p.ki_xy + w * (p.ki_xy_fault - p.ki_xy),
+                  p.rho_xy + w * (p.rho_xy_fault - p.rho_xy), p.eps_xy)
+        else:
+            xy = (p.lambda_xy, p.ki_xy, p.rho_xy, p.eps_xy)
         for i in range(3):
             e = pos[i] - u[IN.pos_ref + i]
             ed = vel[i] - u[IN.vel_ref + i]
-            if i == 2:
-                lam, ki, rho, eps = p.lambda_z, p.ki_z, p.rho_z, p.eps_z
-            elif fault:
-                w = self._fault_gain_weight()
-                lam = p.lambda_xy + w * (p.lambda_xy_fault - p.lambda_xy)
-                ki = p.ki_xy + w * (p.ki_xy_fault - p.ki_xy)
-                rho = p.rho_xy + w * (p.rho_xy_fault - p.rho_xy)
-                eps = p.eps_xy
-            else:
-                lam, ki, rho, eps = p.lambda_xy, p.ki_xy, p.rho_xy, p.eps_xy
+            lam, ki, rho, eps = (p.lambda_z, p.ki_z, p.rho_z, p.eps_z) if i == 2 else xy
             ie = _clip(ki * integ[i], p.int_max_pos)
             s = ed + lam * e + ie  # eqs. (11)-(13) with an integral term
             acc = u[IN.acc_ref + i] if self.acc is None else self.acc[i]

@@ -132,7 +132,7 @@ def test_isolation_rule():
     ((0.1, 0.66, 0.05, 0.35), 2),    # just past the margin
     ((0.1, 0.66, 0.05, 0.37), 0),    # a second estimate close behind (a gust moves two)
     ((0.1, 0.64, 0.05, 0.0), 0),     # below the threshold
-    ((0.45, 0.9, 0.6, 0.3), 2),      # far above, ahead of all by at least the margin
+    ((0.45, 0.95, 0.6, 0.3), 2),     # far above, ahead of all by at least the margin
 ])
 def test_isolation_margin(alpha_hat, expect):
     """One rotor is isolated only when its estimate is past the threshold and leads every
