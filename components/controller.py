@@ -177,8 +177,9 @@ class Controller(Component):
     }
 
     #: inputs that move the outputs only in a given fault mode (alpha_hat[k] with rotor k
-    #: isolated, and then only the rotors that push about its diagonal)
-    CONDITIONAL_INPUTS = ("alpha_hat",)
+    #: isolated, and then only the rotors that push about its diagonal; the yaw rate eta_dot[3]
+    #: moves eta_des only in fault mode, while the fault-mode gains fade between 15 and 25 rad/s)
+    CONDITIONAL_INPUTS = ("alpha_hat", "eta_dot")
 
     @classmethod
     def default_params(cls) -> ControllerParams:
