@@ -31,7 +31,10 @@ def test_loe_20_raises_no_alarm(cases):
 def test_loe_60_alarms_are_pulled_back(cases):
     s = cases["LOE 60 % rotor 2"]
     assert all(off is not None for _, off in s["alarms"])
-    assert s["detection"] is None  # never isolated: the rotor keeps flying
+    # isolated on its rotor and flown on what is left of it (the decision still clears): no
+    # worse than before the isolation margin, when it was never isolated (0.34 m)
+    assert s["detection"]["rotor"] == 2
+    assert s["tracking"]["max_after_fault"] <= 0.34
     assert s["tracking"]["final"] <= 0.1
 
 
