@@ -101,6 +101,10 @@ class ControllerParams(ModelParams):
                            "effectiveness alpha_hat is below this keeps flying on what is left; "
                            "at or above it, it is not flown (two-rotor flight), for good once the "
                            "estimate low-passed over give_up_tau is there", 0.0, 1.0)
+    probe_thrust: float = param(0.5, "N", "fault mode: thrust command of an isolated rotor that "
+                                "is not flown (its estimate at or above give_up) until it is given "
+                                "up for good, so that the detector's estimate of it keeps being "
+                                "informed (0: commanded to zero)", 0.0)
     tau_up: float = param(HUMMINGBIRD.tau_up, "s", "motor time constant, thrust rising, of the "
                           "controller's rotor model (0: none)", 0.0)
     tau_down: float = param(HUMMINGBIRD.tau_down, "s", "motor time constant, thrust falling, of "
@@ -188,6 +192,9 @@ class Controller(Component):
     def validate(self, p: ControllerParams) -> None:
         if p.f_max * 4.0 <= p.mass * p.g:
             raise ParameterError("f_max", p.f_max, "more than m g / 4", self.NAME)
+        if p.probe_thrust > p.f_max:
+            raise ParameterError("probe_thrust", p.probe_thrust, f"at most f_max ({p.f_max} N)",
+                                 self.NAME)
 
     def __init__(self, params: ControllerParams | None = None):
         super().__init__(params)
@@ -388,7 +395,8 @@ class Controller(Component):
         else:
             pr, qr, rr = self.rates[1]
         jx, jy, jz = p.J_x, p.J_y, p.J_z
-        h_rot = self._rotor_momentum()
+        # a rotor not flown counts no spin momentum (a probe command does not say it spins)
+        h_rot = self._rotor_momentum(mode_in if mode_in <= 4 else 0)
         gx, gy, gz = gyro(pr, qr, rr, jx, jy, jz, h_rot)
         # the desired roll and pitch move at most tilt_rate_max (normal mode; in fault mode the
         # limited values follow the desired ones, so a return to normal mode starts from them)
@@ -449,6 +457,11 @@ class Controller(Component):
                     f[o], f[mode - 1] = fo, fl / eff
                     thrust = max(thrust - fo - fl, 0.0)
                 f[p1], f[p2] = allocate2(p.f_max, thrust, tau_b / arm)
+                if mode_in <= 4 and self.given_up != mode:
+                    # not flown, not yet given up for good: a small command keeps its estimate
+                    # moving (commanded to zero it freezes where it was, and a partial loss whose
+                    # estimate overshot past give_up would be given up with it)
+                    f[mode - 1] = p.probe_thrust
                 y = self.y
                 y[OUT.thrust_cmd:OUT.thrust_cmd + 4] = f
                 y[OUT.mode] = mode_in
@@ -466,11 +479,14 @@ class Controller(Component):
         y[OUT.mode] = mode
         y[OUT.eta_des:OUT.eta_des + 3] = [phi_d, theta_d, u[IN.yaw_ref] if mode == 0 else psi]
 
-    def _rotor_momentum(self) -> float:
-        """Rotors' net spin momentum about body z from the last commands, kg m^2/s."""
+    def _rotor_momentum(self, skip: int = 0) -> float:
+        """Rotors' net spin momentum about body z from the last commands, kg m^2/s, without
+        rotor ``skip`` (1..4; 0: all four)."""
         p = self.params
         h = 0.0
         for i in range(4):
+            if i == skip - 1:
+                continue
             h -= YAW_SIGN[i] * p.I_rotor * math.sqrt(max(self.y[OUT.thrust_cmd + i], 0.0) / p.k_f)
         return h
 

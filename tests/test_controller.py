@@ -1,11 +1,13 @@
 """Controller (eqs. 11-22): hover, allocation against the plant's mixer, saturation, fault mode."""
+import dataclasses
 import random
 
 import pytest
 
 from quadfdi.components.airframe import HUMMINGBIRD
 from quadfdi.components.allocation import allocate3, allocate4, inverse_mixers
-from quadfdi.components.controller import Controller, ControllerParams
+from quadfdi.components.controller import DEFAULT_CONTROLLER, Controller, ControllerParams
+from quadfdi.components.errors import ParameterError
 from quadfdi.components.params import with_values
 from quadfdi.components.rigidbody import mixer
 
@@ -145,7 +147,8 @@ def test_fault_mode_gives_up_the_isolated_rotor(law):
 
 
 def test_two_rotor_flight_flies_the_other_diagonal():
-    """fault_law 2: the lost rotor and the one opposite it commanded to zero; the other
+    """fault_law 2: the lost rotor (once given up for good) and the one opposite it commanded
+    to zero; the other
     diagonal carries the weight, vertical first; with the axis on target its differential only
     answers the torques the motor model still has (the opposite rotor winding down), so the two
     thrusts meet once those have died away."""
@@ -157,9 +160,12 @@ def test_two_rotor_flight_flies_the_other_diagonal():
         c.u[IDX["fault"]], c.u[IDX["rotor"]] = 1, rotor
         opposite = (rotor + 1) % 4 + 1
         for k in range(1000):
+            # the lost rotor probed until its estimate has given it up for good (alpha_hat
+            # unconnected: 1, so once its 0.1 s low-pass has passed give_up, after 0.23 s)
+            probe = c.params.probe_thrust if c.given_up != rotor else 0.0
             c.step(k * 1e-3, 1e-3)
             assert c.get("mode") == rotor
-            assert c.get(f"thrust_cmd[{rotor}]") == 0.0
+            assert c.get(f"thrust_cmd[{rotor}]") == probe
             assert c.get(f"thrust_cmd[{opposite}]") == 0.0
             pair = [c.get(f"thrust_cmd[{i}]") for i in (1, 2, 3, 4) if i not in (rotor, opposite)]
             assert sum(pair) <= HUMMINGBIRD.mass * HUMMINGBIRD.g * (1.0 + 1e-9)
@@ -185,12 +191,13 @@ def test_a_rotor_with_effectiveness_left_keeps_flying():
     for k in range(200):
         c.step(k * 1e-3, 1e-3)
     assert c.get("mode") == 6 and c.given_up == 0
-    c.u[IDX["alpha_hat[2]"]] = 0.99  # gone: two-rotor flight
+    c.u[IDX["alpha_hat[2]"]] = 0.99  # gone: two-rotor flight, the rotor probed until given up
     c.step(0.2, 1e-3)
-    assert c.get("mode") == 2 and c.get("thrust_cmd[2]") == 0.0 and c.given_up == 0
+    assert c.get("mode") == 2 and c.given_up == 0
+    assert c.get("thrust_cmd[2]") == c.params.probe_thrust > 0.0
     for k in range(300):
         c.step(0.201 + k * 1e-3, 1e-3)
-    assert c.given_up == 2
+    assert c.given_up == 2 and c.get("thrust_cmd[2]") == 0.0
     c.u[IDX["alpha_hat[2]"]] = 0.5  # an estimate that falls no longer brings it back
     c.step(0.6, 1e-3)
     assert c.get("mode") == 2
@@ -202,6 +209,19 @@ def test_a_rotor_with_effectiveness_left_keeps_flying():
     for k in range(300):
         c.step(0.701 + k * 1e-3, 1e-3)
     assert c.get("mode") == 0 and c.given_up == 0 and c.held == 0
+
+
+def test_probe_thrust():
+    """probe_thrust 0 commands a rotor that is not flown to zero at once; more than f_max is
+    refused with the parameter, its value and what is allowed."""
+    c = Controller(dataclasses.replace(DEFAULT_CONTROLLER, probe_thrust=0.0))
+    c.u[IDX["pos[3]"]] = c.u[IDX["pos_ref[3]"]] = -2.0
+    c.u[IDX["fault"]], c.u[IDX["rotor"]] = 1, 4
+    c.u[IDX["alpha_hat[4]"]] = 0.99
+    c.step(0.0, 1e-3)
+    assert c.get("mode") == 4 and c.given_up == 0 and c.get("thrust_cmd[4]") == 0.0
+    with pytest.raises(ParameterError, match="probe_thrust.*at most f_max"):
+        Controller(dataclasses.replace(DEFAULT_CONTROLLER, probe_thrust=7.0))
 
 
 def test_reference_acceleration_is_low_passed():

@@ -38,3 +38,35 @@ def test_hover_1m_total_loss_through_the_fmus():
 
 def test_the_scenarios_are_shipped():
     assert all((SCENARIOS / f).is_file() for _, f in HOVER_1M)
+
+
+def _course_loss(tmp_path, loe):
+    """Rotor 1 losing ``loe`` of its effectiveness 0.1 s after the 5 s waypoint switch, with the
+    noise of the recovery campaign's 85 % case there (``ssp/sweeps/recovery.json``)."""
+    import json
+
+    from quadfdi.orchestrator.run import run_scenario
+
+    path = tmp_path / f"loe{loe}.json"
+    path.write_text(json.dumps({
+        "end": 7.5, "stepSize": 0.001, "seed": 167889735,
+        "defaults": {"model": "plant", "action": "override"},
+        "events": [{"time": 5.1, "model": "plant", "variable": "alpha[1]", "value": loe}]}))
+    return run_scenario(path, out=tmp_path / f"out{loe}", quiet=True, plots=False)
+
+
+def test_a_partial_loss_whose_estimate_overshoots_is_flown_on_what_is_left(tmp_path):
+    """An 85 % loss: its raw estimate overshoots past give_up when it is isolated; the rotor is
+    then not flown but probed (``probe_thrust``), so the estimate comes back to what is left
+    instead of freezing there, and the rotor is flown on it. Commanded to zero instead, this
+    flight gave the rotor up for good and ended worse than the total loss (0.705 m against
+    0.675 m in the recovery campaign)."""
+    import csv
+
+    part, total = _course_loss(tmp_path, 0.85), _course_loss(tmp_path, 1.0)
+    assert part["status"] == total["status"] == "completed"
+    assert part["detection"]["rotor"] == total["detection"]["rotor"] == 1
+    with open(tmp_path / "out0.85" / "results.csv") as f:
+        modes = [int(float(r["controller.mode"])) for r in csv.DictReader(f)]
+    assert modes[-1] == 5  # flown on its estimated effectiveness to the end
+    assert part["tracking"]["max_after_fault"] < 0.5 * total["tracking"]["max_after_fault"]
