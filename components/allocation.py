@@ -6,6 +6,8 @@ Pure functions over the inverse mixer matrices, which :func:`inverse_mixers` com
   first, then the thrusts are clipped;
 * :func:`allocate3` -- three rotors for (thrust, roll, pitch) after one is given up, attitude
   before thrust (see its docstring);
+* :func:`allocate_a` -- with a rotor flown on what is left of it, the torque about its
+  diagonal from it or from the rotor opposite, whichever pushes the right way;
 * :func:`allocate2` -- the two rotors of the other diagonal for (thrust, torque about the axis
   their differential thrust turns the body), attitude before thrust: two-rotor flight, the rotor
   opposite the lost one off (:func:`pair_axes`).
@@ -15,7 +17,7 @@ from __future__ import annotations
 import math
 from fractions import Fraction
 
-__all__ = ["inverse_mixers", "allocate4", "allocate3", "allocate2", "pair_axes"]
+__all__ = ["inverse_mixers", "allocate4", "allocate3", "allocate2", "allocate_a", "pair_axes"]
 
 
 def inverse_mixers(lw: float, ll: float, mu: float):
@@ -134,6 +136,16 @@ def pair_axes(lw: float, ll: float):
         arm_o = by * ROLL_SIGN[o] * lw - bx * PITCH_SIGN[o] * ll
         out.append((p1, p2, o, bx, by, arm, arm_o))
     return tuple(out)
+
+
+def allocate_a(fmax: float, need: float, eff: float):
+    """``(f_o, f_l)``: the thrusts the rotor opposite the isolated one and the isolated rotor,
+    flown on what is left of it (``eff`` = 1 - alpha_hat > 0; its command is f_l / eff), give
+    for the torque about a worth ``need`` newtons of the opposite rotor's thrust: each can only
+    push, the opposite one for need > 0, the isolated one for need < 0, each up to its most."""
+    fo = min(need, fmax) if need > 0.0 else 0.0
+    fl = min(-need, eff * fmax) if need < 0.0 else 0.0
+    return fo, fl
 
 
 def allocate2(fmax: float, thrust: float, diff: float):

@@ -31,9 +31,11 @@ import math
 from dataclasses import dataclass
 
 from .airframe import HUMMINGBIRD, ModelParams, state_vars
-from .allocation import allocate2, allocate3, allocate4, inverse_mixers, pair_axes
+from .allocation import (allocate2, allocate3, allocate4, allocate_a, inverse_mixers,
+                         pair_axes)
 from .errors import ParameterError
-from .fault_laws import euler_torques, reduced_torques, sig as _sig, two_rotor_torques
+from .fault_laws import (euler_torques, fault_gain_weight, reduced_torques, sig as _sig,
+                         two_rotor_collective, two_rotor_torques)
 from .interface import Component, Var, layout, vector
 from .params import param
 from .rigidbody import YAW_SIGN, body_rates, body_z_axis, gyro, hdot_omega
@@ -101,6 +103,13 @@ class ControllerParams(ModelParams):
                            "effectiveness alpha_hat is below this keeps flying on what is left; "
                            "at or above it, it is not flown (two-rotor flight), for good once the "
                            "estimate low-passed over give_up_tau is there", 0.0, 1.0)
+    fault_vertical_weight: float = param(3.0, "1", "fault mode: weight of the vertical force "
+                                         "error against the horizontal one in the least-squares "
+                                         "choice of the collective thrust (0: the vertical force "
+                                         "first, up to 60 deg of tilt)", 0.0)
+    alarm_yaw_release: int = param(1, "", "normal mode: while the detector's decision is up "
+                                   "and no rotor is isolated yet, no yaw torque is commanded (1) "
+                                   "or the yaw loop flies on (0)", 0, 1, type="Integer")
     probe_thrust: float = param(0.5, "N", "fault mode: thrust command of an isolated rotor that "
                                 "is not flown (its estimate at or above give_up) until it is given "
                                 "up for good, so that the detector's estimate of it keeps being "
@@ -265,19 +274,6 @@ class Controller(Component):
             pf = list(pm)
         self.est = [pf, vf]
 
-    def _fault_gain_weight(self) -> float:
-        """How much of the fault-mode horizontal gains the outer loop flies on: all of them up
-        to a measured yaw rate of ``fault_gain_spin``, none from ``fault_gain_spin +
-        fault_gain_fade`` on (there the thrust axis' phase lag leaves them too little margin),
-        linear between."""
-        p = self.params
-        r = abs(self.u[IN.eta_dot + 2] if self.rates is None else self.rates[0][2])
-        if r <= p.fault_gain_spin:
-            return 1.0
-        if r >= p.fault_gain_spin + p.fault_gain_fade:
-            return 0.0
-        return (p.fault_gain_spin + p.fault_gain_fade - r) / p.fault_gain_fade
-
     def _desired_force(self, tilt_max: float, fault: bool = False):
         """Desired force (NED), N, from the position SMC (eqs. 11-16) plus known drag; in fault
         mode (``fault``) with the horizontal gains of the fault mode."""
@@ -291,7 +287,8 @@ class Controller(Component):
         integ = self.integ
         err = self._err
         if fault:
-            w = self._fault_gain_weight()
+            w = fault_gain_weight(p, self.u[IN.eta_dot + 2] if self.rates is None
+                                  else self.rates[0][2])
             xy = (p.lambda_xy + w * (p.lambda_xy_fault - p.lambda_xy),
                   p.ki_xy + w * (p.ki_xy_fault - p.ki_xy),
                   p.rho_xy + w * (p.rho_xy_fault - p.rho_xy), p.eps_xy)
@@ -373,10 +370,9 @@ class Controller(Component):
             degraded = alpha < p.give_up and p.fault_law == 2
         else:
             degraded = False
-        mode = lost + 4 if degraded else lost
-        self.mode = mode
-        tilt_max = p.tilt_max if mode == 0 else p.tilt_max_fault
-        mode_in = mode
+        mode_in = lost + 4 if degraded else lost
+        self.mode = mode_in
+        tilt_max = p.tilt_max if lost == 0 else p.tilt_max_fault
         mode = lost
         fx, fy, fz = self._desired_force(tilt_max, mode_in != 0)
         fn = math.sqrt(fx * fx + fy * fy + fz * fz)
@@ -431,15 +427,13 @@ class Controller(Component):
             tx = jx * wdx + gx + p.drag_p * pr
             ty = jy * wdy + gy + p.drag_q * qr
             tz = jz * wdz + gz + p.drag_r * rr
+            if fault == 1 and p.alarm_yaw_release:
+                tz = 0.0  # a rotor is lost, not yet isolated: yaw released (deviation 7)
             f = allocate4(self._minv, p.f_max, thrust, tx, ty, tz)
         else:
             self._err[3:6] = [0.0, 0.0, 0.0]
             if p.fault_law == 2:
-                # two-rotor flight: the collective keeps the vertical force first (the tilt
-                # only costs thrust) up to 60 deg of tilt; beyond, it fades with zz^2, for
-                # there the thrust would mostly push sideways; the pair's differential holds
-                # the thrust axis
-                thrust = max(thrust, -fz / zz if zz >= 0.5 else -fz * max(zz, 0.0) * 4.0)
+                thrust = two_rotor_collective(p, fx, fy, fz, zx, zy, zz, thrust)
                 p1, p2, o, b1, b2, arm, arm_o = self._pairs[mode - 1]
                 fm = self.motors
                 eff = 1.0 - alpha if mode_in > 4 else 0.0  # what is left of the isolated rotor
@@ -449,34 +443,25 @@ class Controller(Component):
                                                  t_a, mode_in > 4, h_rot)
                 f = [0.0, 0.0, 0.0, 0.0]
                 if mode_in > 4:
-                    # the torque about a from the isolated rotor (on what is left of it) or
-                    # from the one opposite; their thrust counts in the collective
-                    need = tau_a / arm_o
-                    fo = min(need, p.f_max) if need > 0.0 else 0.0
-                    fl = min(-need, eff * p.f_max) if need < 0.0 else 0.0
-                    f[o], f[mode - 1] = fo, fl / eff
+                    fo, fl = allocate_a(p.f_max, tau_a / arm_o, eff)
+                    f[o], f[mode - 1] = fo, fl / eff  # what they give counts in the collective
                     thrust = max(thrust - fo - fl, 0.0)
                 f[p1], f[p2] = allocate2(p.f_max, thrust, tau_b / arm)
                 if mode_in <= 4 and self.given_up != mode:
-                    # not flown, not yet given up for good: a small command keeps its estimate
-                    # moving (commanded to zero it freezes where it was, and a partial loss whose
-                    # estimate overshot past give_up would be given up with it)
+                    # not flown, not yet given up for good: probed, so that its estimate is not
+                    # frozen where it overshot (deviation 4)
                     f[mode - 1] = p.probe_thrust
-                y = self.y
-                y[OUT.thrust_cmd:OUT.thrust_cmd + 4] = f
-                y[OUT.mode] = mode_in
-                y[OUT.eta_des:OUT.eta_des + 3] = [phi_d, theta_d, psi]
-                return
-            if p.fault_law == 0:
-                tx, ty = euler_torques(p, phi, theta, phid, thetad, psid, phi_d, theta_d,
-                                       pr, qr, gx, gy)
             else:
-                tx, ty = reduced_torques(p, phi, theta, psi, bx, by, bz, pr, qr, rr, gx, gy)
-            keep, mi = self._minv3[mode - 1]
-            f = allocate3(keep, mi, p.f_max, thrust, tx, ty)
+                if p.fault_law == 0:
+                    tx, ty = euler_torques(p, phi, theta, phid, thetad, psid, phi_d, theta_d,
+                                           pr, qr, gx, gy)
+                else:
+                    tx, ty = reduced_torques(p, phi, theta, psi, bx, by, bz, pr, qr, rr, gx, gy)
+                keep, mi = self._minv3[mode - 1]
+                f = allocate3(keep, mi, p.f_max, thrust, tx, ty)
         y = self.y
         y[OUT.thrust_cmd:OUT.thrust_cmd + 4] = f
-        y[OUT.mode] = mode
+        y[OUT.mode] = mode_in
         y[OUT.eta_des:OUT.eta_des + 3] = [phi_d, theta_d, u[IN.yaw_ref] if mode == 0 else psi]
 
     def _rotor_momentum(self, skip: int = 0) -> float:

@@ -17,8 +17,8 @@ import math
 from .controller_gains import DEGRADED as DEGRADED_GAINS, GAINS as FAULT_GAINS
 from .rigidbody import YAW_SIGN, body_rates, hdot_omega
 
-__all__ = ["sig", "two_rotor_torques", "reduced_torques", "euler_torques", "axis_in_body",
-           "predict", "interp_row"]
+__all__ = ["sig", "two_rotor_torques", "two_rotor_collective", "fault_gain_weight",
+           "reduced_torques", "euler_torques", "axis_in_body", "predict", "interp_row"]
 
 
 def sig(s: float, eps: float) -> float:
@@ -97,6 +97,32 @@ def two_rotor_torques(p, dt, mode, phi, theta, psi, bx, by, bz, pr, qr, rr, b1, 
     if not degraded:
         return u_b, 0.0
     return u_b, -(k[7] * na + k[8] * nb + k[9] * wa + k[10] * wb + k[11] * t_b + k[12] * t_a)
+
+
+def two_rotor_collective(p, fx, fy, fz, zx, zy, zz, projected):
+    """The pair's collective thrust, N, for the desired force (fx, fy, fz) (NED, N) and the body
+    z axis (zx, zy, zz) (down, NED; ``projected``: the desired force projected on it, the
+    normal mode's thrust): the T >= 0 that brings T z closest to the desired force with its
+    vertical error weighted ``fault_vertical_weight`` times the horizontal one (at a tilt the
+    pair cannot yet take back, the whole vertical force would push sideways too); with the
+    weight 0, the vertical force first up to 60 deg of tilt, fading with z_z^2 beyond."""
+    wv = p.fault_vertical_weight
+    if wv > 0.0:
+        return max(0.0, -(fx * zx + fy * zy + wv * fz * zz) / (zx * zx + zy * zy + wv * zz * zz))
+    return max(projected, -fz / zz if zz >= 0.5 else -fz * max(zz, 0.0) * 4.0)
+
+
+def fault_gain_weight(p, r: float) -> float:
+    """How much of the fault-mode horizontal gains the outer loop flies on at the measured
+    yaw rate ``r``: all of them up to ``fault_gain_spin``, none from ``fault_gain_spin +
+    fault_gain_fade`` on (there the thrust axis' phase lag leaves them too little margin),
+    linear between."""
+    r = abs(r)
+    if r <= p.fault_gain_spin:
+        return 1.0
+    if r >= p.fault_gain_spin + p.fault_gain_fade:
+        return 0.0
+    return (p.fault_gain_spin + p.fault_gain_fade - r) / p.fault_gain_fade
 
 
 def reduced_torques(p, phi, theta, psi, bx, by, bz, pr, qr, rr, gx, gy):

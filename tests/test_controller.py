@@ -224,6 +224,59 @@ def test_probe_thrust():
         Controller(dataclasses.replace(DEFAULT_CONTROLLER, probe_thrust=7.0))
 
 
+def test_an_alarm_without_an_isolated_rotor_releases_yaw():
+    """While the detector's decision is up and no rotor is isolated, the normal mode commands no
+    yaw torque (alarm_yaw_release 1, the default): with a yaw error to answer the commands'
+    tau_psi (eq. 4) is zero, roll, pitch and thrust are answered as without the alarm; with
+    alarm_yaw_release 0, or without the alarm, the yaw error is answered."""
+    p = HUMMINGBIRD
+
+    def yaw_torque(fault, release):
+        c = Controller(dataclasses.replace(DEFAULT_CONTROLLER, alarm_yaw_release=release))
+        c.u[IDX["pos[3]"]] = c.u[IDX["pos_ref[3]"]] = -2.0
+        c.u[IDX["yaw_ref"]], c.u[IDX["eta[1]"]] = 0.3, 0.05
+        c.u[IDX["fault"]] = fault
+        c.step(0.0, 1e-3)
+        assert c.get("mode") == 0
+        f = [c.get(f"thrust_cmd[{i}]") for i in (1, 2, 3, 4)]
+        return [sum(m * v for m, v in zip(row, f)) for row in mixer(p.l_w, p.l_l, p.mu)]
+
+    released, flown = yaw_torque(1, 1), yaw_torque(0, 1)
+    assert released[3] == pytest.approx(0.0, abs=1e-12) and flown[3] > 1e-3
+    assert released[:3] == pytest.approx(flown[:3], rel=1e-9, abs=1e-12)
+    assert yaw_torque(1, 0) == pytest.approx(flown, rel=1e-12, abs=1e-15)
+
+
+def test_two_rotor_collective():
+    """fault_law 2's collective: the least-squares thrust along the body axis with the vertical
+    error weighted fault_vertical_weight times: the desired force's size when the axis is on it;
+    at a tilt away from it, between its projection and its vertical part over z_z, nearer the
+    vertical one the larger the weight; weight 0 keeps the vertical force first."""
+    import math
+
+    from quadfdi.components.fault_laws import two_rotor_collective
+
+    f = (0.5, 0.0, -7.0)
+    n = math.sqrt(sum(v * v for v in f))
+    axis = tuple(-v / n for v in f)
+    for w in (0.0, 1.0, 3.0, 10.0):
+        p = dataclasses.replace(DEFAULT_CONTROLLER, fault_vertical_weight=w)
+        proj = -sum(a * b for a, b in zip(f, axis))
+        assert two_rotor_collective(p, *f, *axis, proj) == pytest.approx(n, rel=1e-12)
+    tilt = 0.8  # the body tilted 0.8 rad about x, the desired force nearly vertical
+    z = (0.0, -math.sin(tilt), math.cos(tilt))
+    proj = -sum(a * b for a, b in zip(f, z))
+    vertical = 7.0 / z[2]
+    got = [two_rotor_collective(dataclasses.replace(DEFAULT_CONTROLLER, fault_vertical_weight=w),
+                                *f, *z, proj) for w in (1.0, 3.0, 10.0, 1e6)]
+    assert got[0] == pytest.approx(proj, rel=1e-12)  # weight 1: the projection
+    assert proj < got[1] < got[2] < got[3] < vertical
+    assert got[3] == pytest.approx(vertical, rel=1e-5)
+    old = dataclasses.replace(DEFAULT_CONTROLLER, fault_vertical_weight=0.0)
+    assert two_rotor_collective(old, *f, *z, proj) == vertical
+    assert DEFAULT_CONTROLLER.fault_vertical_weight == 3.0
+
+
 def test_reference_acceleration_is_low_passed():
     """acc_ref_tau: a step of the reference acceleration reaches the outer loop with the
     first-order lag (1 - exp(-t / tau)), so a waypoint switch does not step the attitude."""

@@ -51,9 +51,11 @@ def _nudge(value, lo, hi, kind):
 
 
 def _points(cls):
-    """Three operating points ``(parameters, inputs)``: the defaults with the inputs' start
-    values, and two with every Real parameter and input moved off its default (nothing at a
-    convenient zero), Integer inputs one up (a fault mode)."""
+    """Operating points ``(parameters, inputs)``: the defaults with the inputs' start values,
+    and three with every Real parameter and input moved off its default (nothing at a
+    convenient zero; inputs moderate, small, large), Integer inputs one up (a fault mode) on the
+    first and every other one up on the two others; then the Integer inputs through every
+    value on the small and the large ones."""
     defaults = param_values(cls.default_params())
     meta = param_meta(cls.default_params())
     points = [({}, [v.start for v in cls.INPUTS])]
@@ -73,9 +75,10 @@ def _points(cls):
                             hi if hi is not None else math.inf)
         inputs = []
         for v in cls.INPUTS:
-            if v.type == "Integer":  # all one up, then every other one
+            if v.type == "Integer":  # all one up, then every other one (with small Reals
+                # too: a fault decision without an isolated rotor where nothing saturates)
                 k = sum(w.type == "Integer" for w in cls.INPUTS[:len(inputs)])
-                inputs.append(v.start + (1 if len(points) < 3 or k % 2 == 0 else 0))
+                inputs.append(v.start + (1 if len(points) < 2 or k % 2 == 0 else 0))
             else:  # large enough to reach the components' limits, moderate, small
                 x = rng.uniform(-1.0, 1.0) * {1: 2.0, 2: 0.1}.get(len(points), 100.0)
                 inputs.append(min(max(x, v.lo), v.hi))
