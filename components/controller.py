@@ -11,17 +11,19 @@ Fault mode (``rotor`` isolated by the detector while ``fault`` = 1; the laws are
 :mod:`.fault_laws`; the outer loop's horizontal gains are its own while the spin is slow),
 ``fault_law``:
 
-* 2 (default), two-rotor flight: the isolated rotor and the one opposite it are off, yaw is
-  released, the other diagonal's pair holds the thrust axis with an LQR scheduled on the yaw rate
-  and keeps the vertical force first; a rotor the detector's estimate ``alpha_hat`` still sees
-  working (below ``give_up``) is flown on what is left of it instead;
+* 2 (default), two-rotor flight: the isolated rotor (probed until given up) and the one
+  opposite it are off, yaw is released, the other diagonal's pair holds the thrust axis with an
+  LQR scheduled on the yaw rate, its collective weighing the vertical force above the
+  horizontal; a rotor the detector's estimate ``alpha_hat`` still sees working (below
+  ``give_up``) is flown on what is left of it instead;
 * 1, reduced-attitude SMC of the thrust direction on the three remaining rotors (the paper's
   ref. [37]);
 * 0, the paper's: eq. (22) without its yaw row, on Euler angles whose targets turn with the
   measured yaw (eq. 19), on the three remaining rotors.
 
-A motor model (the plant's first-order lags) keeps the thrust each rotor is giving; the
-reference acceleration is low-passed (``acc_ref_tau``). docs/design.md has every deviation from
+While a fault is decided and no rotor isolated, the normal mode commands no yaw torque. A
+motor model (the plant's first-order lags) keeps the thrust each rotor is giving; the reference
+acceleration is low-passed (``acc_ref_tau``). docs/design.md has every deviation from
 the paper with its measured reason.
 """
 from __future__ import annotations
@@ -31,8 +33,7 @@ import math
 from dataclasses import dataclass
 
 from .airframe import HUMMINGBIRD, ModelParams, state_vars
-from .allocation import (allocate2, allocate3, allocate4, allocate_a, inverse_mixers,
-                         pair_axes)
+from .allocation import allocate2, allocate3, allocate4, allocate_a, inverse_mixers, pair_axes
 from .errors import ParameterError
 from .fault_laws import (euler_torques, fault_gain_weight, reduced_torques, sig as _sig,
                          two_rotor_collective, two_rotor_torques)
@@ -111,9 +112,9 @@ class ControllerParams(ModelParams):
                                    "and no rotor is isolated yet, no yaw torque is commanded (1) "
                                    "or the yaw loop flies on (0)", 0, 1, type="Integer")
     probe_thrust: float = param(0.5, "N", "fault mode: thrust command of an isolated rotor that "
-                                "is not flown (its estimate at or above give_up) until it is given "
-                                "up for good, so that the detector's estimate of it keeps being "
-                                "informed (0: commanded to zero)", 0.0)
+                                "is not flown (its estimate at or above give_up) until it is "
+                                "given up for good, so that the detector's estimate of it keeps "
+                                "being informed (0: commanded to zero)", 0.0)
     tau_up: float = param(HUMMINGBIRD.tau_up, "s", "motor time constant, thrust rising, of the "
                           "controller's rotor model (0: none)", 0.0)
     tau_down: float = param(HUMMINGBIRD.tau_down, "s", "motor time constant, thrust falling, of "
@@ -391,8 +392,7 @@ class Controller(Component):
         else:
             pr, qr, rr = self.rates[1]
         jx, jy, jz = p.J_x, p.J_y, p.J_z
-        # a rotor not flown counts no spin momentum (a probe command does not say it spins)
-        h_rot = self._rotor_momentum(mode_in if mode_in <= 4 else 0)
+        h_rot = self._rotor_momentum(mode_in if mode_in <= 4 else 0)  # not the rotor not flown
         gx, gy, gz = gyro(pr, qr, rr, jx, jy, jz, h_rot)
         # the desired roll and pitch move at most tilt_rate_max (normal mode; in fault mode the
         # limited values follow the desired ones, so a return to normal mode starts from them)
