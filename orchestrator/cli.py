@@ -5,7 +5,7 @@
     quadfdi cases [--engine ...] [--workers N]                           (.paper_cases)
     quadfdi sweep SPEC [--out DIR] [--workers N] [--scheduler ADDRESS]   (.campaign)
     quadfdi build [NAME ...] [--out DIR] [--force]                       (fmus.build)
-    quadfdi validate FMU ...                                             (fmus.build)
+    quadfdi validate FMU ...                                             (fmus.validate)
     quadfdi ssp [--out build/quadfdi.ssp] ...                            (.system.pack)
     quadfdi params [--write]                                             (.system.parameter_sets)
     quadfdi design                                                       (.design)
@@ -44,7 +44,7 @@ COMMANDS = (
     ("build", "build the FMUs that are missing or stale (one per component)",
      "..fmus.build:create_command_parser"),
     ("validate", "validate FMUs against the FMI 2.0 standard",
-     "..fmus.build:create_validate_parser"),
+     "..fmus.validate:create_validate_parser"),
     ("ssp", "pack the system and its FMUs into one .ssp archive",
      ".system.pack:create_command_parser"),
     ("params", "check (or write) ssp/*.ssv against the components' defaults",

@@ -55,37 +55,31 @@ events and ``record`` are checked against each component's :class:`.system.varia
 a project component's parameters also pass its Params' checks (ranges, cross-field rules).
 
 Every problem is an :class:`InputFileError` naming the file, the field (``events[2].variable``),
-the value and what is allowed; that holds for any content (:func:`read_mapping` refuses a file
-over :data:`MAX_FILE_BYTES`, one that is not UTF-8, and nesting deeper than :data:`MAX_DEPTH`).
+the value and what is allowed; that holds for any content (:func:`.readfile.read_mapping`
+refuses a file too large, one that is not UTF-8, and nesting too deep).
 """
 from __future__ import annotations
 
-import json
 import math
 import zipfile
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-from ..components.params import (ParameterError, is_number, names_text, param_names,
-                                 param_values, with_values)
+from ..components.params import is_number, names_text
 from .errors import InputFileError
 from .paths import SYSTEM_DIR
+from .readfile import read_mapping
+from .scenario_parameters import component_parameters, foreign_parameters
 from .system.ssd import SystemStructure, check_connectors, load_ssd, relative_source
-from .system.ssv import apply_parameter_sets, check_parameter_sets, load_ssv
 from .system.stepsizes import multirate_factors
 from .system.variables import NUMERIC_TYPES, VariableTable, check_value, project_component
 
-__all__ = ["DEFAULT_SYSTEM", "ACTIONS", "MAX_FILE_BYTES", "MAX_DEPTH", "Event", "Scenario",
-           "load_scenario", "read_mapping", "element_tables", "check_record", "check_system",
-           "connector_problems"]
+__all__ = ["DEFAULT_SYSTEM", "ACTIONS", "Event", "Scenario", "load_scenario", "element_tables",
+           "check_record", "check_system", "connector_problems"]
 
 #: the project's own system (``ssp/``)
 DEFAULT_SYSTEM = SYSTEM_DIR
-#: largest scenario or sweep-spec file read, bytes
-MAX_FILE_BYTES = 16 * 2**20
-#: deepest nesting of lists and mappings in a scenario or sweep spec
-MAX_DEPTH = 64
 #: the modifier actions of libcosim's scenario format
 ACTIONS = ("override", "bias", "reset")
 
@@ -140,81 +134,6 @@ class Scenario:
     step_factors: dict = field(default_factory=dict)
 
 
-def _no_duplicates(file: Path):
-    def hook(pairs):
-        out = {}
-        for k, v in pairs:
-            if k in out:
-                raise InputFileError(file, k, v, f"each key once (also given as {out[k]!r})")
-            out[k] = v
-        return out
-    return hook
-
-
-def read_mapping(path: str | Path, kind: str = "scenario file") -> dict:
-    """The top-level mapping of a JSON (.json) or YAML (.yaml/.yml) file; InputFileError if the
-    file is missing, unreadable, too large, not UTF-8, malformed, nested too deep or not a
-    mapping. ``kind`` names the file in messages."""
-    file = Path(path)
-    suffix = file.suffix.lower()
-    if suffix not in (".json", ".yaml", ".yml"):
-        raise InputFileError(file, "(file)", file.name, f"a .json, .yaml or .yml {kind}")
-    try:
-        size = file.stat().st_size
-        if size > MAX_FILE_BYTES:
-            raise InputFileError(file, "(file)", f"{size} bytes",
-                                 f"a {kind} of at most {MAX_FILE_BYTES} bytes")
-        text = file.read_bytes().decode("utf-8-sig")  # a byte-order mark is allowed
-    except FileNotFoundError:
-        raise InputFileError(file, "(file)", str(file), f"an existing {kind}") from None
-    except IsADirectoryError:
-        raise InputFileError(file, "(file)", str(file), f"a {kind}, not a folder") from None
-    except UnicodeDecodeError as e:
-        raise InputFileError(file, "(encoding)", f"byte {e.start}",
-                             f"a UTF-8 text file ({e.reason})") from None
-    except OSError as e:
-        raise InputFileError(file, "(file)", str(file), f"a readable {kind} ({e})") from None
-    try:
-        if suffix == ".json":
-            try:
-                data = json.loads(text, object_pairs_hook=_no_duplicates(file))
-            except json.JSONDecodeError as e:
-                raise InputFileError(file, "(syntax)", f"line {e.lineno}, column {e.colno}",
-                                     f"valid JSON ({e.msg})") from None
-        else:
-            import yaml
-
-            try:
-                data = yaml.safe_load(text)
-            except yaml.YAMLError as e:
-                mark = getattr(e, "problem_mark", None)
-                where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "?"
-                raise InputFileError(file, "(syntax)", where,
-                                     f"valid YAML ({getattr(e, 'problem', None) or e})") from None
-    except RecursionError:
-        raise InputFileError(file, "(structure)", "nested too deep to read",
-                             f"lists and mappings nested at most {MAX_DEPTH} levels") from None
-    if _depth(data) > MAX_DEPTH:
-        raise InputFileError(file, "(structure)", f"nested more than {MAX_DEPTH} levels",
-                             f"lists and mappings nested at most {MAX_DEPTH} levels")
-    if not isinstance(data, dict):
-        raise InputFileError(file, "(top level)", type(data).__name__, "a mapping of keys")
-    return data
-
-
-def _depth(value, limit: int = MAX_DEPTH + 1) -> int:
-    """How deep lists and mappings nest in ``value`` (a scalar 0, ``{}`` 1; counting stops past
-    ``limit``)."""
-    depth, level = 0, [value]
-    while depth <= limit:
-        containers = [v for v in level if isinstance(v, (dict, list))]
-        if not containers:
-            break
-        depth += 1
-        level = [x for c in containers for x in (c.values() if isinstance(c, dict) else c)]
-    return depth
-
-
 def load_scenario(path: str | Path,
                   registry: Mapping[str, type] | Callable[[str], type] | None = None,
                   ) -> Scenario:
@@ -255,8 +174,8 @@ def load_scenario(path: str | Path,
     seed = data.get("seed")
     if seed is not None and (not isinstance(seed, int) or isinstance(seed, bool) or seed < 0):
         raise InputFileError(file, "seed", seed, "an integer >= 0")
-    parameters, params, bound = _parameters(file, data, system, classes, seed)
-    _foreign_parameters(file, data, system, tables, classes, parameters, bound)
+    parameters, params, bound = component_parameters(file, data, system, classes, seed)
+    foreign_parameters(file, data, system, tables, classes, parameters, bound)
     record = data.get("record")
     if record is not None:
         record = check_record(file, "record", record, tables)
@@ -470,126 +389,3 @@ def _given(file: Path, ev: dict, defaults: dict, key: str, where: str) -> str:
         raise InputFileError(file, f"{where}.{key}", value,
                              "a string, given in the event or in defaults")
     return value
-
-
-def _parameters(file: Path, data: dict, system: SystemStructure, classes: dict[str, type],
-                seed: int | None) -> tuple[dict, dict, dict]:
-    raw = data.get("parameters", {})
-    if not isinstance(raw, dict):
-        raise InputFileError(file, "parameters", raw, 'a mapping {"component.name": value}')
-    values: dict[str, dict[str, Any]] = {e.name: {} for e in system.elements}
-    keys: dict[tuple[str, str], str] = {}
-    for key, value in raw.items():
-        where = f"parameters[{key!r}]"
-        model, dot, name = str(key).partition(".")
-        if not dot or not name:
-            raise InputFileError(file, where, key, '"component.name", e.g. "plant.m_body"')
-        if model not in values:
-            raise InputFileError(file, where, key,
-                                 "a parameter of one of the components: " + ", ".join(values))
-        if isinstance(value, list):  # a whole vector
-            items = [(f"{name}[{i}]", v) for i, v in enumerate(value, start=1)]
-        else:
-            items = [(name, value)]
-        for fmi_name, v in items:
-            values[model][fmi_name] = v
-            keys[(model, fmi_name)] = key
-    profiles = _profiles(file, data, system, classes)
-    params: dict[str, Any] = {}
-    bound: dict[str, dict[str, Any]] = {}
-    for model, cls in classes.items():
-        element = system.element(model)
-        defaults, origin = apply_parameter_sets(element.parameter_sets, cls.default_params(),
-                                                model)
-        coerced = param_values(defaults)
-        bound[model] = {n: coerced[n] for n in origin}
-        if model in profiles:  # checked like a bound set; the scenario's own values win
-            with_profile, chosen = apply_parameter_sets((profiles[model],), defaults, model)
-            coerced = param_values(with_profile)
-            values[model] = {**{n: coerced[n] for n in chosen}, **values[model]}
-        given = values[model]
-        explicit = {n for (m, n) in keys if m == model}
-        if seed is not None and "seed" in param_names(defaults) and "seed" not in explicit:
-            given["seed"] = seed
-        try:
-            p = with_values(defaults, given)
-        except KeyError as e:
-            bad = e.args[0]
-            raise InputFileError(file, f"parameters[{keys.get((model, bad), model + '.' + bad)!r}]",
-                                 f"{model}.{bad}", f"a parameter of {model}: "
-                                 + names_text(param_names(defaults))) from None
-        except ParameterError as e:
-            key = keys.get((model, e.name), f"{model}.{e.name}")
-            raise InputFileError(file, f"parameters[{key!r}]", e.value, e.allowed) from None
-        try:
-            cls(p)  # the constructor checks the ranges and the class's cross-field rules
-        except ParameterError as e:
-            key = keys.get((model, e.name))
-            if key is None and e.name in origin and e.name not in given:
-                pset, par = origin[e.name]
-                raise InputFileError(pset.file, f"{par.where}.{par.type}.value", e.value,
-                                     f"{model}.{e.name} {e.allowed}") from None
-            where = f"parameters[{key!r}]" if key else \
-                f"parameters (giving {model}.{e.name})"
-            raise InputFileError(file, where, e.value, e.allowed) from None
-        params[model] = p
-        coerced = param_values(p)
-        values[model] = {n: coerced[n] for n in given}
-    return values, params, bound
-
-
-def _profiles(file: Path, data: dict, system: SystemStructure, classes: dict[str, type]) -> dict:
-    """``{element: ParameterSet}`` of the scenario's ``profiles`` (see the module docstring)."""
-    raw = data.get("profiles", {})
-    root = Path(system.root or Path(system.file).parent)
-    if isinstance(raw, str):
-        having = {m: raw for m in classes
-                  if (root / f"{system.element(m).stem}_{raw}.ssv").is_file()}
-        if not having:
-            names = sorted({p.stem.split("_", 1)[1] for p in root.glob("*_*.ssv")})
-            raise InputFileError(file, "profiles", raw, "a profile some component has: "
-                                 + (", ".join(names) or "none next to the SSD"))
-        raw = having
-    if not isinstance(raw, dict):
-        raise InputFileError(file, "profiles", raw,
-                             '{"component": "profile name"} or one profile name for all')
-    out = {}
-    for model, name in raw.items():
-        where = f"profiles[{model!r}]"
-        if model not in classes:
-            raise InputFileError(file, where, model, "one of the components: " + ", ".join(classes))
-        stem = system.element(model).stem
-        known = sorted(p.stem[len(stem) + 1:] for p in root.glob(f"{stem}_*.ssv"))
-        if not isinstance(name, str) or name not in known:
-            raise InputFileError(file, where, name, f"a profile of {model} next to the SSD: "
-                                 + (", ".join(known) or f"none ({stem}_<name>.ssv)"))
-        out[model] = load_ssv(root / f"{stem}_{name}.ssv")
-    return out
-
-
-def _foreign_parameters(file: Path, data: dict, system: SystemStructure,
-                        tables: dict[str, VariableTable], classes: dict, parameters: dict,
-                        bound: dict) -> None:
-    """Check the parameter sets and the scenario's ``parameters`` of every foreign FMU against
-    its model description; fill ``bound`` and ``parameters`` with the checked values."""
-    raw = data.get("parameters", {})
-    for model, table in tables.items():
-        if model in classes:
-            continue
-        bound[model], _ = check_parameter_sets(system.element(model).parameter_sets, table,
-                                               model)
-        checked = {}
-        for fmi_name, value in parameters.get(model, {}).items():
-            key = next((k for k in raw if k == f"{model}.{fmi_name}"
-                        or (k == f"{model}.{fmi_name.split('[', 1)[0]}"
-                            and isinstance(raw[k], list))), f"{model}.{fmi_name}")
-            where = f"parameters[{key!r}]"
-            var = table.get(fmi_name)
-            if var is None or not var.settable:
-                raise InputFileError(file, where, f"{model}.{fmi_name}",
-                                     f"a parameter or input of {model} that is not constant: "
-                                     + (names_text(table.settable) or "it has none"))
-            checked[fmi_name], allowed = check_value(var, value, f"{model}.{fmi_name}")
-            if allowed is not None:
-                raise InputFileError(file, where, value, allowed)
-        parameters[model] = checked

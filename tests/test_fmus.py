@@ -21,7 +21,8 @@ from fmu_driver import ERROR, OK, Fmu, run
 
 from quadfdi.components import component_class
 from quadfdi.components.params import param_meta, param_values
-from quadfdi.fmus.build import FMU_NAMES, BuildError, build_fmus, validate_fmus
+from quadfdi.fmus.build import FMU_NAMES, BuildError, build_fmus
+from quadfdi.fmus.validate import validate_fmus
 from quadfdi.components.units import UnitError, base_units
 
 pytestmark = [pytest.mark.integration]

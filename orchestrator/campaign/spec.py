@@ -221,7 +221,8 @@ def load_spec(path: str | Path, max_cases: int = MAX_CASES) -> Spec:
     """Read and check a sweep spec and size it: every problem is an :class:`InputFileError`
     naming the spec file, the field, the value and what is allowed, and so is a spec of more
     than ``max_cases`` cases (its count is in the message)."""
-    from ..scenario import load_scenario, read_mapping
+    from ..readfile import read_mapping
+    from ..scenario import load_scenario
 
     file = Path(path)
     if file.suffix.lower() not in (".json", ".yaml", ".yml"):
