@@ -71,7 +71,8 @@ from .errors import InputFileError
 from .paths import SYSTEM_DIR
 from .readfile import read_mapping
 from .scenario_parameters import component_parameters, foreign_parameters
-from .system.ssd import SystemStructure, check_connectors, load_ssd, relative_source
+from .system.connectors import check_connectors
+from .system.ssd import SystemStructure, load_ssd, relative_source
 from .system.stepsizes import multirate_factors
 from .system.variables import NUMERIC_TYPES, VariableTable, check_value, project_component
 
@@ -246,7 +247,7 @@ def element_tables(system: SystemStructure, registry=None,
 
 def connector_problems(scenario: Scenario) -> list[InputFileError]:
     """Every SSD connector that disagrees with the variable behind it (name, kind, type, unit;
-    :func:`.system.ssd.check_connectors`), as errors naming the SSD, the connector, what the
+    :func:`.system.connectors.check_connectors`), as errors naming the SSD, the connector, what the
     SSD says and what the component has. ``quadfdi check`` lists them; a run refuses the first
     (:func:`check_system`)."""
     out = []

@@ -12,7 +12,8 @@ from mocks import MOCK_SYSTEM, OPEN_LOOP
 from quadfdi.components import component_class
 from quadfdi.orchestrator.errors import InputFileError
 from quadfdi.orchestrator.scenario import DEFAULT_SYSTEM
-from quadfdi.orchestrator.system.ssd import check_connectors, load_ssd
+from quadfdi.orchestrator.system.connectors import check_connectors
+from quadfdi.orchestrator.system.ssd import load_ssd
 
 SSD = DEFAULT_SYSTEM / "SystemStructure.ssd"
 

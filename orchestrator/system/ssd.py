@@ -27,7 +27,7 @@ import shutil
 import weakref
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
-from typing import Any, Mapping, NamedTuple
+from typing import Any, NamedTuple
 from urllib.parse import unquote, urlsplit
 
 from lxml import etree
@@ -45,11 +45,9 @@ __all__ = [
     "Connection",
     "DefaultExperiment",
     "SystemStructure",
-    "ConnectorMismatch",
     "locate_ssd",
     "load_ssd",
     "relative_source",
-    "check_connectors",
 ]
 
 SSD_FILE = "SystemStructure.ssd"
@@ -162,21 +160,6 @@ class SystemStructure:
             if e.name == name:
                 return e
         return None
-
-
-class ConnectorMismatch(NamedTuple):
-    """A disagreement between an SSD connector and the variable behind it (a component
-    class's, or an FMU's model description's)."""
-
-    element: str
-    connector: str
-    aspect: str  # 'missing in <class or FMU>', 'missing in SSD', 'kind', 'type', 'unit'
-    in_ssd: Any
-    in_class: Any
-
-    def __str__(self) -> str:
-        return (f"{self.element}.{self.connector}: {self.aspect} "
-                f"(SSD: {self.in_ssd!r}, component: {self.in_class!r})")
 
 
 def locate_ssd(path: str | Path) -> Path:
@@ -475,46 +458,3 @@ def _experiment(file: Path, root: etree._Element) -> DefaultExperiment:
     if stop is not None and not stop > start:
         raise InputFileError(file, where(ex, "stopTime"), stop, f"greater than startTime {start:g}")
     return DefaultExperiment(start, stop, step)
-
-
-def check_connectors(system: SystemStructure, classes: Mapping[str, Any],
-                     complete: bool = True) -> list[ConnectorMismatch]:
-    """Compare every element's connectors with the variables behind it.
-
-    ``classes`` maps element names to component classes or :class:`.variables.VariableTable`
-    (an FMU's model description); elements without one are skipped. Each SSD input/output
-    connector must be a variable of the same kind (causality), type and unit (where both
-    declare one: a connector without a unit takes the variable's, a variable without one, as
-    pythonfmu writes them, the connector's); with ``complete`` every input and output of the
-    table must also have a connector. Returns the disagreements (empty when they agree).
-    """
-    from .variables import VariableTable
-
-    out: list[ConnectorMismatch] = []
-    for el in system.elements:
-        table = classes.get(el.name)
-        if table is None:
-            continue
-        if not isinstance(table, VariableTable):
-            table = VariableTable.of_component(table)
-        variables = table.of_causality("input", "output")
-        for c in el.connectors:
-            if c.kind not in ("input", "output"):
-                continue
-            var = table.get(c.name)
-            if var is None:
-                out.append(ConnectorMismatch(el.name, c.name, f"missing in {table.label}",
-                                             c.kind, None))
-                continue
-            if var.causality != c.kind:
-                out.append(ConnectorMismatch(el.name, c.name, "kind", c.kind, var.causality))
-            if var.type != c.type:
-                out.append(ConnectorMismatch(el.name, c.name, "type", c.type, var.type))
-            elif var.type == "Real" and c.unit and var.unit and var.unit != c.unit:
-                out.append(ConnectorMismatch(el.name, c.name, "unit", c.unit, var.unit))
-        if complete:
-            for name, var in variables.items():
-                if el.connector(name) is None:
-                    out.append(ConnectorMismatch(el.name, name, "missing in SSD", None,
-                                                 var.causality))
-    return out
