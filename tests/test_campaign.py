@@ -1,65 +1,26 @@
 """Campaigns (``quadfdi sweep``): the spec's checks, its size before any case is generated, case
-generation on demand, the results table, and that 1 vs 2 workers give the same table, a worker
-that dies has its case rerun, a failing case becomes a row, a Dask cluster gives the same table
-as the local pool. The faults a campaign must survive: ``test_campaign_faults.py``."""
+generation on demand, the results table, its report and studies. Running one (1 vs 2 workers,
+Dask): ``test_campaign_runs.py``; the faults a campaign must survive: ``test_campaign_faults.py``
+and ``test_campaign_folder.py``."""
 from __future__ import annotations
 
-import functools
 import json
-import os
-import signal
-import socket
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
-from quadfdi.orchestrator.campaign import (SUMMARY_COLUMNS, TIMING_COLUMNS, load_spec,
-                                           read_progress, read_table, run_campaign, summary_row)
+from quadfdi.orchestrator.campaign import SUMMARY_COLUMNS, load_spec, read_progress, summary_row
 from quadfdi.orchestrator.campaign.report import format_summary, tradeoff, write_report
 from quadfdi.orchestrator.campaign.study import rate_interval, study, varied_factors
 from quadfdi.orchestrator.cli import main
 from quadfdi.orchestrator.errors import InputFileError
 
-ROOT = Path(__file__).resolve().parents[1]
-NOMINAL = ROOT / "ssp" / "scenarios" / "square_nominal.json"
-VENV_BIN = Path(sys.executable).parent
-
-#: 6 short cases: losses of rotors 1 and 2 at 50 % and 100 % at 1 s, two fault-free gusts
-SPEC = {
-    "description": "test sweep",
-    "base": str(NOMINAL),
-    "seed": 11,
-    "end": 2.5,
-    "blocks": [
-        {"name": "faults", "grid": {"fault.rotor": [1, 2], "fault.loe": [0.5, 1.0]},
-         "fixed": {"fault.time": 1.0}},
-        {"name": "gusts",
-         "random": {"n": 2, "factors": {"gust.time": {"uniform": [0.5, 1.5]},
-                                        "gust.direction": {"uniform": [0, 360]}}},
-         "fixed": {"gust.duration": 0.5, "gust.force": 2.0, "gust.moment": 0.15}},
-    ],
-}
-
-
-def _spec(tmp_path: Path, name: str = "spec.json", **changes) -> Path:
-    data = {k: v for k, v in {**SPEC, **changes}.items() if v is not None}
-    path = tmp_path / name
-    path.write_text(json.dumps(data), encoding="utf-8")
-    return path
-
-
-def _table(rows):
-    """The rows without the columns that change from run to run."""
-    return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in rows]
-
+from campaign_helpers import NOMINAL, SPEC, spec_file
 
 # ------------------------------------------------------------------------------ spec and cases
 
 def test_cases_are_generated_deterministically(tmp_path):
-    spec = load_spec(_spec(tmp_path))
-    again = load_spec(_spec(tmp_path))
+    spec = load_spec(spec_file(tmp_path))
+    again = load_spec(spec_file(tmp_path))
     assert [c.scenario for c in spec.cases] == [c.scenario for c in again.cases]
     assert [c.id for c in spec.cases] == [f"c{i:04d}" for i in range(6)]
     assert [c.block for c in spec.cases] == ["faults"] * 4 + ["gusts"] * 2
@@ -68,7 +29,7 @@ def test_cases_are_generated_deterministically(tmp_path):
         [(1, 0.5), (1, 1.0), (2, 0.5), (2, 1.0)]
     seeds = [c.seed for c in spec.cases]
     assert len(set(seeds)) == 6 and all(c.scenario["seed"] == c.seed for c in spec.cases)
-    assert [c.seed for c in load_spec(_spec(tmp_path, seed=12)).cases] != seeds
+    assert [c.seed for c in load_spec(spec_file(tmp_path, seed=12)).cases] != seeds
     fault = spec.cases[1].scenario["events"]
     assert fault == [{"time": 1.0, "model": "plant", "variable": "alpha[1]",
                       "action": "override", "value": 1.0}]
@@ -90,7 +51,7 @@ def test_cases_are_generated_deterministically(tmp_path):
 
 
 def test_parameter_factors_and_paired_draws(tmp_path):
-    path = _spec(tmp_path, blocks=None, grid={"detector.isolation_threshold": [0.5, 0.9],
+    path = spec_file(tmp_path, blocks=None, grid={"detector.isolation_threshold": [0.5, 0.9],
                                               "plant.pos0[1]": [0.0, 0.1]},
                  random={"n": 2, "paired": True,
                          "factors": {"plant.m_body": {"normal": [0.68, 0.01]}}})
@@ -144,7 +105,7 @@ def test_a_spec_is_sized_before_it_is_expanded(tmp_path, capsys):
     cases are generated on demand: memory does not grow with the grid."""
     import tracemalloc
 
-    path = _spec(tmp_path, "big.json", blocks=None, grid={
+    path = spec_file(tmp_path, "big.json", blocks=None, grid={
         "fault.rotor": [1, 2, 3, 4], "fault.time": {"linspace": [0.5, 2.0, 1000]},
         "fault.loe": {"linspace": [0.01, 1.0, 2500]}})
     out = tmp_path / "out"
@@ -177,17 +138,17 @@ def test_a_spec_is_sized_before_it_is_expanded(tmp_path, capsys):
 
 def test_max_cases_counts_every_block(tmp_path, capsys):
     with pytest.raises(InputFileError) as e:
-        load_spec(_spec(tmp_path), max_cases=5)
+        load_spec(spec_file(tmp_path), max_cases=5)
     assert e.value.field == "(cases)" and e.value.value == 6
     assert e.value.allowed.startswith("at most 5 cases (faults: grid 2 x 2 x 1 sample; gusts: "
                                       "grid 1 point x 2 samples)")
-    assert main(["sweep", str(_spec(tmp_path)), "--out", str(tmp_path / "o"), "--quiet",
+    assert main(["sweep", str(spec_file(tmp_path)), "--out", str(tmp_path / "o"), "--quiet",
                  "--max-cases", "5"]) == 2
     assert "(cases) = 6 is not allowed: at most 5 cases" in capsys.readouterr().err
 
 
 def test_cases_on_demand_equal_the_cases_in_order(tmp_path):
-    spec = load_spec(_spec(tmp_path))
+    spec = load_spec(spec_file(tmp_path))
     in_order = list(spec.cases)
     assert [spec.cases[i] for i in range(len(spec.cases))] == in_order == spec.cases[:]
     assert spec.cases[-1] == in_order[-1] and spec.cases.id(4) == "c0004"
@@ -204,15 +165,15 @@ def test_linspace_values_are_numpys():
 
 
 def test_the_spec_digest_names_what_the_cases_are_made_of(tmp_path):
-    digest = load_spec(_spec(tmp_path)).digest
-    assert load_spec(_spec(tmp_path, "b.json", description="other words")).digest == digest
-    assert load_spec(_spec(tmp_path, "c.json", seed=12)).digest != digest
+    digest = load_spec(spec_file(tmp_path)).digest
+    assert load_spec(spec_file(tmp_path, "b.json", description="other words")).digest == digest
+    assert load_spec(spec_file(tmp_path, "c.json", seed=12)).digest != digest
     base = tmp_path / "base.json"
     # the same content elsewhere, described in other words: the same cases
     base.write_text(NOMINAL.read_text().replace('"Square course, no fault"', '"words"'))
-    assert load_spec(_spec(tmp_path, "d.json", base=str(base))).digest == digest
+    assert load_spec(spec_file(tmp_path, "d.json", base=str(base))).digest == digest
     base.write_text(NOMINAL.read_text().replace('"end": 20.0', '"end": 30.0'))
-    assert load_spec(_spec(tmp_path, "e.json", base=str(base))).digest != digest
+    assert load_spec(spec_file(tmp_path, "e.json", base=str(base))).digest != digest
 
 
 def test_a_record_of_an_unfinished_case_is_not_a_finished_case(tmp_path):
@@ -353,183 +314,3 @@ def test_progress_bar_only_on_a_terminal():
     s = io.StringIO()  # not a terminal
     CaseProgress(4, 0, True, s).update({"status": "completed"})
     assert s.getvalue() == ""
-
-
-# ---------------------------------------------------------------------------------- running
-
-@pytest.fixture(scope="module")
-def local_runs(tmp_path_factory):
-    """The test spec on 1 and on 2 local workers."""
-    d = tmp_path_factory.mktemp("campaign")
-    spec = _spec(d)
-    one = run_campaign(spec, d / "one", workers=1, quiet=True)
-    two = run_campaign(spec, d / "two", workers=2, quiet=True)
-    return spec, one, two
-
-
-@pytest.mark.slow
-def test_one_and_two_workers_give_the_same_table(local_runs):
-    spec, one, two = local_runs
-    assert _table(one.rows) == _table(two.rows)
-    assert [r["case"] for r in one.rows] == [f"c{i:04d}" for i in range(6)]
-    by = {r["case"]: r for r in one.rows}
-    assert all(r["status"] == "completed" for r in one.rows)
-    # total losses are detected on the right rotor within 50 ms; 50 % is not isolated
-    for cid, rotor in (("c0001", 1), ("c0003", 2)):
-        assert by[cid]["detected"] == 1 and by[cid]["detection_rotor"] == rotor
-        assert 0 < by[cid]["detection_delay"] < 0.05 and by[cid]["isolation_correct"] == 1
-        assert by[cid]["tracking_max_after_fault"] > 0.1 and by[cid]["false_alarm_time"] == 0
-    assert by["c0000"]["detected"] == 0 and by["c0000"]["detection_delay"] is None
-    # the sharp 2 N gusts raise alarms in the fault-free flights
-    assert by["c0004"]["detected"] is None and by["c0004"]["false_alarm_time"] > 0
-    # the files: the table as CSV and Parquet, each case's scenario, the report
-    out = one.out
-    assert _table(read_table(out / "results.csv")) == _table(one.rows)
-    import pyarrow.parquet as pq
-
-    pt = pq.read_table(out / "results.parquet").to_pylist()
-    assert [r["case"] for r in pt] == [r["case"] for r in one.rows]
-    assert pt[1]["detection_delay"] == by["c0001"]["detection_delay"]
-    assert sorted(p.name for p in (out / "cases").iterdir()) == \
-        [f"c{i:04d}.json" for i in range(6)]
-    names = {p.name for p in out.iterdir()}
-    assert {"detection_delay.png", "detection_rate.png", "false_alarms.png",
-            "tracking_after_fault.png", "summary.txt", "progress.jsonl"} <= names
-    assert "faulty flights 4: detected 2 (50 %)" in (out / "summary.txt").read_text()
-    # a case file reruns on its own to the same summary
-    from quadfdi.orchestrator.run import run_scenario
-
-    again = summary_row(run_scenario(out / "cases" / "c0003.json", quiet=True, plots=False))
-    assert {k: v for k, v in again.items() if k != "wall_time"} == \
-        {k: by["c0003"][k] for k in SUMMARY_COLUMNS if k != "wall_time"}
-
-
-@pytest.mark.slow
-def test_same_spec_in_a_finished_folder_reruns_nothing(local_runs):
-    spec, one, _ = local_runs
-    # a folder written before campaign.json recorded its spec's digest is taken as it is
-    info = json.loads((one.out / "campaign.json").read_text())
-    digest = info.pop("spec_digest")
-    (one.out / "campaign.json").write_text(json.dumps(info))
-    again = run_campaign(spec, one.out, workers=1, quiet=True, report=False)
-    assert again.ran == 0 and again.skipped == 6 and again.pending == 0
-    assert again.rows == one.rows  # wall times too: the rows are the recorded ones
-    assert json.loads((one.out / "campaign.json").read_text())["spec_digest"] == digest
-
-
-def die_once(target: str, flag: str, task: dict) -> None:
-    """A test hook: the worker running ``target`` dies (once, marked by the file ``flag``)."""
-    if task["case"] == target and not os.path.exists(flag):
-        Path(flag).write_text("died\n")
-        os._exit(7)
-
-
-def fail_case(target: str, task: dict) -> None:
-    if task["case"] == target:
-        raise RuntimeError("boom in a test hook")
-
-
-def _chain(task, fns=()):
-    for f in fns:
-        f(task)
-
-
-@pytest.mark.slow
-def test_dying_worker_and_failing_case(tmp_path, local_runs):
-    _, one, _ = local_runs
-    flag = tmp_path / "died"
-    hook = functools.partial(_chain, fns=(functools.partial(die_once, "c0001", str(flag)),
-                                          functools.partial(fail_case, "c0005")))
-    res = run_campaign(_spec(tmp_path), tmp_path / "out", workers=2, quiet=True,
-                       case_hook=hook)
-    assert flag.exists()  # the worker did die
-    assert [r["case"] for r in res.rows] == [f"c{i:04d}" for i in range(6)]
-    by = {r["case"]: r for r in res.rows}
-    assert by["c0005"]["status"] == "failed"
-    assert by["c0005"]["error"] == "RuntimeError: boom in a test hook"
-    good = [r for r in _table(res.rows) if r["case"] != "c0005"]
-    assert good == [r for r in _table(one.rows) if r["case"] != "c0005"]
-    progress = [json.loads(x) for x in (tmp_path / "out" / "progress.jsonl").read_text()
-                .splitlines()]
-    assert sorted(p["case"] for p in progress) == [f"c{i:04d}" for i in range(6)]
-    assert {p["case"]: p["attempts"] for p in progress}["c0001"] == 2
-    # the CLI's exit code for a campaign with a failed case is 1 (rerun: nothing runs again)
-    assert main(["sweep", str(_spec(tmp_path)), "--out", str(tmp_path / "out"),
-                 "--quiet", "--workers", "1"]) == 1
-
-
-# ------------------------------------------------------------------------------------- Dask
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        try:
-            os.killpg(proc.pid, signal.SIGTERM)
-        except ProcessLookupError:
-            pass
-        try:
-            proc.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=15)
-
-
-@pytest.fixture
-def dask_cluster(tmp_path):
-    """A Dask scheduler and two single-threaded workers on 127.0.0.1, stopped afterwards."""
-    port = _free_port()
-    address = f"tcp://127.0.0.1:{port}"
-    dask = str(VENV_BIN / "dask")
-    env = dict(os.environ)
-    procs = []
-    logs = []
-
-    def start(args, name):
-        log = (tmp_path / f"{name}.log").open("w")
-        logs.append(log)
-        procs.append(subprocess.Popen([dask, *args], stdout=log, stderr=subprocess.STDOUT,
-                                      start_new_session=True, env=env, cwd=tmp_path))
-
-    try:
-        start(["scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
-              "scheduler")
-        for i in (1, 2):
-            start(["worker", address, "--host", "127.0.0.1", "--nworkers", "1", "--nthreads",
-                   "1", "--no-dashboard", "--death-timeout", "60", "--local-directory",
-                   str(tmp_path / f"w{i}"), "--name", f"w{i}"], f"worker{i}")
-        from dask.distributed import Client
-
-        with Client(address, timeout=60) as client:
-            client.wait_for_workers(2, timeout=90)
-        yield address
-    finally:
-        for p in reversed(procs):
-            _stop(p)
-        for log in logs:
-            log.close()
-
-
-@pytest.mark.slow
-@pytest.mark.integration
-def test_dask_cluster_gives_the_same_table(tmp_path, local_runs, dask_cluster):
-    _, one, _ = local_runs
-    res = run_campaign(_spec(tmp_path), tmp_path / "out", scheduler=dask_cluster, quiet=True)
-    assert _table(res.rows) == _table(one.rows)
-    pids = {json.loads(x)["pid"] for x in (tmp_path / "out" / "progress.jsonl").read_text()
-            .splitlines()}
-    assert len(pids) == 2  # both workers took cases
-
-
-def test_unreachable_scheduler_is_an_input_error(tmp_path, capsys):
-    port = _free_port()  # nothing listens there
-    spec = _spec(tmp_path)
-    code = main(["sweep", str(spec), "--out", str(tmp_path / "out"), "--quiet",
-                 "--scheduler", f"tcp://127.0.0.1:{port}"])
-    assert code == 2
-    err = capsys.readouterr().err
-    assert "cannot connect to the Dask scheduler" in err and "Traceback" not in err
