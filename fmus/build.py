@@ -58,7 +58,7 @@ FMU_NAMES = component_names()
 _HERE = Path(__file__).resolve().parent
 _ADAPTER_FILES = ("adapter.py", "pythonfmu07.py")
 NAMES_FILE = "quadfdi_fmu.json"
-# pythonfmu's FMI2_MODELBUILD_OPTIONS: what these FMUs can do
+# pythonfmu's FMI2_MODEL_OPTIONS: what these FMUs can do
 BUILD_OPTIONS = {
     "needsExecutionTool": True,   # a Python interpreter runs the model
     "canHandleVariableCommunicationStepSize": False,
