@@ -31,8 +31,9 @@ from ..components import detector as _detector
 from ..components.rigidbody import body_constants
 from .paths import SYSTEM_DIR
 
-__all__ = ["FAULT_WEIGHTS", "FAULT_RATE_GRID", "fault_model", "fault_gains", "POLES", "DEFAULT_PROFILE", "DESIGN_STEP", "ROTATION", "TRANSLATION", "pole_list",
-           "linearize_hover", "design_gains", "noise_gains", "gains_text", "write_gains_module",
+__all__ = ["FAULT_WEIGHTS", "FAULT_RATE_GRID", "SPIN_UP_END", "fault_model", "fault_gains",
+           "spin_up", "spin_up_gains", "POLES", "DEFAULT_PROFILE", "DESIGN_STEP", "ROTATION",
+           "TRANSLATION", "pole_list", "linearize_hover", "design_gains", "noise_gains", "gains_text", "write_gains_module",
            "create_command_parser"]
 
 #: the communication step the noise gains are computed for, s
@@ -100,14 +101,18 @@ DEGRADED_WEIGHTS = dict(FAULT_WEIGHTS, opposite=1.0)
 
 
 def fault_gains(params=None, weights: dict | None = None, grid=FAULT_RATE_GRID,
-                both: bool = False) -> dict:
+                both: bool = False, spin_up: bool = False) -> dict:
     """The u_b row of the LQR gain (``control.lqr``) of :func:`fault_model` at each yaw rate
     of ``grid``, for either spin direction of the lost rotor: ``{yaw sign: ((r, k_1, ... k_6),
     ...)}`` with u_b = -(k . x); ``both``: the u_a row follows (k_7 .. k_12). h is the two remaining rotors' momentum in a two-rotor hover,
     I_p sqrt(m g / (2 k_f)) each, with the sign of the lost rotor's yaw reaction (they spin the
     other way, and h counts a rotor's momentum against its reaction); the pair's motor time
     constant is the mean of the rising and falling ones (one rotor of the pair speeds up while
-    the other slows down)."""
+    the other slows down).
+
+    ``spin_up``: the rows from r = 0 up to (not including) :data:`SPIN_UP_END` of the steady spin
+    in the direction the body spins up (against the lost rotor's yaw reaction) are the gains of
+    the finite-horizon LQR along that spin-up instead (:func:`spin_up_gains`)."""
     import control
     import numpy as np
 
@@ -130,8 +135,76 @@ def fault_gains(params=None, weights: dict | None = None, grid=FAULT_RATE_GRID,
             k = np.asarray(k)
             rows.append((float(r),) + tuple(float(v) for v in k[1])
                         + (tuple(float(v) for v in k[0]) if both else ()))
+        if spin_up:
+            tv = spin_up_gains(p, sign, [row[0] for row in rows], q, rw, h_hover, jt, tau_m,
+                               tau_o)
+            rows = [(row[0],) + tuple(float(v) for v in tv[row[0]][1])
+                    + (tuple(float(v) for v in tv[row[0]][0]) if both else ())
+                    if row[0] in tv else row for row in rows]
         out[sign] = tuple(rows)
     return out
+
+
+#: where the spin-up gains of :func:`fault_gains` end and the frozen-rate LQR takes over: this
+#: fraction of the steady two-rotor spin mu m g / drag_r
+SPIN_UP_END = 0.75
+
+
+def spin_up(p, sign: float):
+    """The yaw rate of the spin-up after a rotor is lost, as the fault-mode design assumes it:
+    ``(r_of_t, t_of_r, r_end)``. The two remaining rotors carry the weight, their reaction
+    torque mu m g turns the body against the lost rotor's yaw reaction ``sign`` and the drag
+    drag_r r opposes it: J_z r_dot = -sign mu m g - drag_r r from rest (eq. 7 about z), so
+    r(t) = r_s (1 - exp(-t drag_r / J_z)) towards the steady spin r_s = -sign mu m g / drag_r;
+    without drag, r grows at mu m g / J_z. r_end is :data:`SPIN_UP_END` of r_s (30 rad/s
+    without drag)."""
+    acc = p.mu * p.mass * p.g / p.J_z
+    d = -sign
+    if p.drag_r > 0.0:
+        r_s = p.mu * p.mass * p.g / p.drag_r
+        tc = p.J_z / p.drag_r
+        return (lambda t: d * r_s * -math.expm1(-t / tc),
+                lambda r: -tc * math.log1p(-abs(r) / r_s), d * SPIN_UP_END * r_s)
+    return (lambda t: d * acc * t, lambda r: abs(r) / acc, d * 30.0)
+
+
+def spin_up_gains(p, sign: float, rates, q, rw, h: float, jt: float, tau_m: float,
+                  tau_o: float) -> dict:
+    """``{r: K}`` (K the 2 x 6 gain, rows u_a, u_b) of the finite-horizon LQR along the
+    spin-up of :func:`spin_up`, for the ``rates`` from 0 up to its end in the direction of the
+    spin. The model of :func:`fault_model` is time-varying along r(t): the Riccati equation
+    -P_dot = A(t)^T P + P A(t) - P B R^-1 B^T P + Q is integrated backwards (``scipy``,
+    Radau) from the frozen-rate solution at r_end, and each rate takes the gain R^-1 B^T P at
+    the time the spin-up passes it. The frozen-rate gains hold the gyroscopic coupling
+    c = (J_z - J_t) r + h where it is; along the spin-up it passes through zero within about
+    0.2 s of the loss and grows after, and these gains spend the pair's torque knowing that
+    (docs/design.md, controller deviation 2)."""
+    import control
+    import numpy as np
+    from scipy.integrate import solve_ivp
+
+    r_of_t, t_of_r, r_end = spin_up(p, sign)
+    h = sign * h
+    t_end = t_of_r(r_end)
+    a_end, b = fault_model(r_end, h, jt, p.J_z, tau_m, tau_o)
+    _, p_end, _ = control.lqr(a_end, b, q, rw)
+    rinv_bt = np.linalg.solve(rw, b.T)
+    bri = b @ rinv_bt
+
+    def backwards(s, y):  # s = t_end - t
+        a, _ = fault_model(r_of_t(t_end - s), h, jt, p.J_z, tau_m, tau_o)
+        pm = y.reshape(6, 6)
+        dp = a.T @ pm + pm @ a - pm @ bri @ pm + q
+        return (0.5 * (dp + dp.T)).ravel()
+
+    chosen = sorted({float(r) for r in rates if 0.0 <= r * (-sign) < abs(r_end)},
+                    key=abs, reverse=True)
+    s_eval = [t_end - t_of_r(r) for r in chosen]
+    sol = solve_ivp(backwards, (0.0, t_end), np.asarray(p_end).ravel(), method="Radau",
+                    t_eval=s_eval, rtol=1e-9, atol=1e-12)
+    if not sol.success:
+        raise RuntimeError(f"spin-up Riccati integration failed: {sol.message}")
+    return {r: rinv_bt @ y.reshape(6, 6) for r, y in zip(chosen, sol.y.T)}
 
 
 def pole_list(poles: dict) -> list[float]:
@@ -264,11 +337,14 @@ def write_gains_module(path: Path | None = None, ssv_folder: Path | None = None)
 
 def fault_gains_text() -> str:
     """The text of ``controller_gains.py``: the fault-mode LQR gains of :func:`fault_gains`."""
-    gains = fault_gains()
+    gains = fault_gains(spin_up=True)
     parts = ['"""Gains of the controller\'s two-rotor attitude law (``fault_law`` 2), per spin direction\n'
              "of the lost rotor (its yaw reaction sign, ``rigidbody.YAW_SIGN``): rows of (r rad/s,\n"
              "k_1 .. k_6), with the pair's torque command u_b = -(k . (n_a, n_b, w_a, w_b, T_b, T_a))\n"
-             "N m, interpolated linearly in the measured yaw rate r.\n\n"
+             "N m, interpolated linearly in the measured yaw rate r. From r = 0 in the direction\n"
+             "the body spins up after the loss, up to 3/4 of the steady spin, they are the gains of\n"
+             "the finite-horizon LQR along that spin-up (``design.spin_up_gains``); elsewhere those\n"
+             "of the LQR at the rate held.\n\n"
              "Generated by ``quadfdi design`` (orchestrator/design.py: ``control.lqr`` with the\n"
              f"weights {FAULT_WEIGHTS!r} on the default airframe); do not edit by hand.\n"
              '"""\n\nGAINS = {}\n']

@@ -70,3 +70,24 @@ def test_a_partial_loss_whose_estimate_overshoots_is_flown_on_what_is_left(tmp_p
         modes = [int(float(r["controller.mode"])) for r in csv.DictReader(f)]
     assert modes[-1] == 5  # flown on its estimated effectiveness to the end
     assert part["tracking"]["max_after_fault"] < 0.5 * total["tracking"]["max_after_fault"]
+
+
+def test_a_total_loss_in_the_turn_after_a_switch(tmp_path):
+    """Rotor 1 lost 0.275 s after the 5 s waypoint switch, the worst flight of the recovery
+    campaign with the frozen-rate fault-mode gains (0.83 m there). The body spins up through
+    zero gyroscopic coupling in its first 0.2 s; the spin-up gains (``design.spin_up_gains``)
+    plan the pair's torque through it: 0.64 m at this seed, 0.82 m with the frozen-rate gains."""
+    import json
+
+    from quadfdi.orchestrator.run import run_scenario
+
+    path = tmp_path / "turn.json"
+    path.write_text(json.dumps({
+        "end": 7.5, "stepSize": 0.001, "seed": 167889735,
+        "defaults": {"model": "plant", "action": "override"},
+        "events": [{"time": 5.275, "model": "plant", "variable": "alpha[1]", "value": 1.0}]}))
+    s = run_scenario(path, quiet=True, plots=False)
+    assert s["status"] == "completed"
+    assert s["detection"]["rotor"] == 1
+    assert s["altitude"]["loss_after_fault"] <= 0.3
+    assert s["tracking"]["max_after_fault"] <= 0.7
