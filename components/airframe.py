@@ -25,7 +25,8 @@ from dataclasses import dataclass
 from .interface import Var, vector
 from .params import param
 
-__all__ = ["PlantParams", "ModelParams", "HUMMINGBIRD", "STATE_NAMES", "state_vars", "model_of"]
+__all__ = ["PlantParams", "ModelParams", "HUMMINGBIRD", "STATE_NAMES", "state_vars", "model_of",
+           "motor_lag"]
 
 #: the 12 states of eq. (31), in order
 STATE_NAMES = ("phi", "theta", "psi", "x", "y", "z",
@@ -143,3 +144,11 @@ def model_of(p: PlantParams) -> dict:
             "mu": p.mu, "f_max": p.f_max, "k_f": p.k_f, "I_rotor": p.I_rotor, "g": p.g,
             "drag_x": p.drag_x, "drag_y": p.drag_y, "drag_z": p.drag_z, "drag_p": p.drag_p,
             "drag_q": p.drag_q, "drag_r": p.drag_r}
+
+
+def motor_lag(f: float, cmd: float, tau_up: float, tau_down: float, dt: float) -> float:
+    """The thrust, N, of a rotor giving f and commanded cmd (held), dt seconds later: the
+    motor's first-order lag with the time constant tau_up rising and tau_down falling (0: no
+    lag), solved exactly."""
+    tau = tau_up if cmd > f else tau_down
+    return cmd if tau <= 0.0 else cmd + (f - cmd) * math.exp(-dt / tau)

@@ -4,6 +4,8 @@ Pure functions over the inverse mixer matrices, which :func:`inverse_mixers` com
 
 * :func:`allocate4` -- four rotors; when a rotor would leave [0, f_max] the yaw torque yields
   first, then the thrusts are clipped;
+* :func:`allocate4_lowering` -- the same with the torques given by lowering rotors only (while a
+  rotor may be lost but is not known);
 * :func:`allocate3` -- three rotors for (thrust, roll, pitch) after one is given up, attitude
   before thrust (see its docstring);
 * :func:`allocate_a` -- with a rotor flown on what is left of it, the torque about its
@@ -17,7 +19,8 @@ from __future__ import annotations
 import math
 from fractions import Fraction
 
-__all__ = ["inverse_mixers", "allocate4", "allocate3", "allocate2", "allocate_a", "pair_axes"]
+__all__ = ["inverse_mixers", "allocate4", "allocate4_lowering", "allocate3", "allocate2",
+           "allocate_a", "pair_axes"]
 
 
 def inverse_mixers(lw: float, ll: float, mu: float):
@@ -72,6 +75,19 @@ def allocate4(mi, fmax: float, thrust: float, tx: float, ty: float, tz: float) -
         elif b + w < 0.0 and w < 0.0:
             k = min(k, max(0.0, -b / w))
     return [min(max(b + k * w, 0.0), fmax) for b, w in zip(base, yaw)]
+
+
+def allocate4_lowering(mi, fmax: float, thrust: float, tx: float, ty: float, tz: float) -> list:
+    """:func:`allocate4` with the torques given by lowering rotors only: the collective moves
+    down until no rotor is above its share (``mi[i][0]``) of the thrust asked, so that no rotor
+    is asked to push harder for a torque. While a rotor is lost but not yet known, the one that
+    would have to push may be it; lowering, the rotor opposite it goes down twice as far
+    instead, and the torque is given. The collective's loss is the price."""
+    f = allocate4(mi, fmax, thrust, tx, ty, tz)
+    over, k = max((fi - row[0] * thrust, i) for i, (fi, row) in enumerate(zip(f, mi)))
+    if over <= 0.0:
+        return f
+    return allocate4(mi, fmax, max(thrust - over / mi[k][0], 0.0), tx, ty, tz)
 
 
 def allocate3(keep, mi, fmax: float, thrust: float, tx: float, ty: float) -> list:

@@ -21,10 +21,11 @@ Fault mode (``rotor`` isolated by the detector while ``fault`` = 1; the laws are
 * 0, the paper's: eq. (22) without its yaw row, on Euler angles whose targets turn with the
   measured yaw (eq. 19), on the three remaining rotors.
 
-While a fault is decided and no rotor isolated, the normal mode commands no yaw torque. A
-motor model (the plant's first-order lags) keeps the thrust each rotor is giving; the reference
-acceleration is low-passed (``acc_ref_tau``). docs/design.md has every deviation from
-the paper with its measured reason.
+While a fault is decided and no rotor isolated, the normal mode commands no yaw torque and, for
+its first ``alarm_lowering`` seconds, gives its torques by lowering rotors only. A motor model
+(the plant's first-order lags) keeps the thrust each rotor is giving; the reference acceleration
+is low-passed (``acc_ref_tau``). docs/design.md has every deviation from the paper with its
+measured reason.
 """
 from __future__ import annotations
 
@@ -32,14 +33,15 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from .airframe import HUMMINGBIRD, ModelParams, state_vars
-from .allocation import allocate2, allocate3, allocate4, allocate_a, inverse_mixers, pair_axes
+from .airframe import HUMMINGBIRD, ModelParams, motor_lag, state_vars
+from .allocation import (allocate2, allocate3, allocate4, allocate4_lowering, allocate_a,
+                         inverse_mixers, pair_axes)
 from .errors import ParameterError
 from .fault_laws import (euler_torques, fault_gain_weight, reduced_torques, sig as _sig,
                          two_rotor_collective, two_rotor_torques)
 from .interface import Component, Var, layout, vector
 from .params import param
-from .rigidbody import YAW_SIGN, body_rates, body_z_axis, gyro, hdot_omega
+from .rigidbody import body_rates, body_z_axis, gyro, hdot_omega, rotor_momentum
 
 __all__ = ["ControllerParams", "Controller", "DEFAULT_CONTROLLER", "IN", "OUT"]
 
@@ -111,6 +113,9 @@ class ControllerParams(ModelParams):
     alarm_yaw_release: int = param(1, "", "normal mode: while the detector's decision is up "
                                    "and no rotor is isolated yet, no yaw torque is commanded (1) "
                                    "or the yaw loop flies on (0)", 0, 1, type="Integer")
+    alarm_lowering: float = param(0.03, "s", "normal mode: for this long after the detector's "
+                                  "decision goes up with no rotor isolated, the attitude torques "
+                                  "are given by lowering rotors only (0: off)", 0.0, 1.0)
     probe_thrust: float = param(0.5, "N", "fault mode: thrust command of an isolated rotor that "
                                 "is not flown (its estimate at or above give_up) until it is "
                                 "given up for good, so that the detector's estimate of it keeps "
@@ -219,6 +224,7 @@ class Controller(Component):
     def reset(self) -> None:
         self.mode = 0
         self.given_up = 0  # the rotor given up in this fault mode (0: none yet)
+        self.alarm_time = 0.0  # how long the decision has been up with no rotor isolated, s
         self.held = 0  # the rotor isolated last, kept while its estimate is at or above recover
         self.alpha_f = 0.0  # the isolated rotor's estimate, low-passed over give_up_tau (it
         # decides giving the rotor up and keeping it isolated after the decision clears)
@@ -325,6 +331,8 @@ class Controller(Component):
         self._filter(dt)
         self._dt = dt
         self.update_outputs()
+        alarm = self.mode == 0 and int(round(self.u[IN.fault])) == 1
+        self.alarm_time = self.alarm_time + dt if alarm else 0.0
         self.att_ref = self._att_next
         p = self.params
         if self.mode != mode_before:
@@ -344,13 +352,10 @@ class Controller(Component):
                 p.int_max_pos / max(p.ki_z, 1e-12), p.int_max_att / max(p.ki_att, 1e-12),
                 p.int_max_att / max(p.ki_att, 1e-12), p.int_max_att / max(p.ki_yaw, 1e-12))
         self.integ = [_clip(v + e * dt, lim) for v, e, lim in zip(self.integ, self._err, lims)]
-        # the motor model: each rotor's thrust follows its command (held over the step) with the
-        # first-order lag of the plant's motors, solved exactly over dt
+        # the motor model: each rotor's thrust follows its command, held over the step
         y = self.y
-        for i in range(4):
-            cmd, f = y[OUT.thrust_cmd + i], self.motors[i]
-            tau = p.tau_up if cmd > f else p.tau_down
-            self.motors[i] = cmd if tau <= 0.0 else cmd + (f - cmd) * math.exp(-dt / tau)
+        self.motors = [motor_lag(f, y[OUT.thrust_cmd + i], p.tau_up, p.tau_down, dt)
+                       for i, f in enumerate(self.motors)]
 
     def update_outputs(self) -> None:
         p = self.params
@@ -392,7 +397,8 @@ class Controller(Component):
         else:
             pr, qr, rr = self.rates[1]
         jx, jy, jz = p.J_x, p.J_y, p.J_z
-        h_rot = self._rotor_momentum(mode_in if mode_in <= 4 else 0)  # not the rotor not flown
+        h_rot = rotor_momentum(self.y[OUT.thrust_cmd:OUT.thrust_cmd + 4], p.I_rotor, p.k_f,
+                               mode_in if mode_in <= 4 else 0)  # not the rotor not flown
         gx, gy, gz = gyro(pr, qr, rr, jx, jy, jz, h_rot)
         # the desired roll and pitch move at most tilt_rate_max (normal mode; in fault mode the
         # limited values follow the desired ones, so a return to normal mode starts from them)
@@ -429,7 +435,10 @@ class Controller(Component):
             tz = jz * wdz + gz + p.drag_r * rr
             if fault == 1 and p.alarm_yaw_release:
                 tz = 0.0  # a rotor is lost, not yet isolated: yaw released (deviation 7)
-            f = allocate4(self._minv, p.f_max, thrust, tx, ty, tz)
+            if fault == 1 and self.alarm_time < p.alarm_lowering:  # deviation 8
+                f = allocate4_lowering(self._minv, p.f_max, thrust, tx, ty, tz)
+            else:
+                f = allocate4(self._minv, p.f_max, thrust, tx, ty, tz)
         else:
             self._err[3:6] = [0.0, 0.0, 0.0]
             if p.fault_law == 2:
@@ -464,20 +473,10 @@ class Controller(Component):
         y[OUT.mode] = mode_in
         y[OUT.eta_des:OUT.eta_des + 3] = [phi_d, theta_d, u[IN.yaw_ref] if mode == 0 else psi]
 
-    def _rotor_momentum(self, skip: int = 0) -> float:
-        """Rotors' net spin momentum about body z from the last commands, kg m^2/s, without
-        rotor ``skip`` (1..4; 0: all four)."""
-        p = self.params
-        h = 0.0
-        for i in range(4):
-            if i == skip - 1:
-                continue
-            h -= YAW_SIGN[i] * p.I_rotor * math.sqrt(max(self.y[OUT.thrust_cmd + i], 0.0) / p.k_f)
-        return h
-
     def get_state(self) -> dict:
-        return {"mode": self.mode, "given_up": self.given_up, "held": self.held, "alpha_f": self.alpha_f, "integ": list(self.integ), "u": list(self.u),
-                "y": list(self.y), "est": self.est, "rates": self.rates,
+        return {"mode": self.mode, "given_up": self.given_up, "held": self.held,
+                "alpha_f": self.alpha_f, "alarm_time": self.alarm_time, "integ": list(self.integ),
+                "u": list(self.u), "y": list(self.y), "est": self.est, "rates": self.rates,
                 "motors": list(self.motors), "att_ref": self.att_ref, "dt": self._dt,
                 "acc": self.acc}
 
@@ -486,6 +485,7 @@ class Controller(Component):
         self.given_up = int(state["given_up"])
         self.held = int(state["held"])
         self.alpha_f = float(state["alpha_f"])
+        self.alarm_time = float(state["alarm_time"])
         self.integ = [float(v) for v in state["integ"]]
         self.u = [float(v) for v in state["u"]]
         self.y = [float(v) if i != OUT.mode else int(v) for i, v in enumerate(state["y"])]

@@ -22,6 +22,7 @@ __all__ = [
     "hdot_omega",
     "h_times",
     "gyro",
+    "rotor_momentum",
     "body_z_axis",
     "mixer",
 ]
@@ -105,6 +106,18 @@ def gyro(p: float, q: float, r: float, jx: float, jy: float, jz: float, h_rotor:
     return (q * r * (jz - jy) + q * h_rotor,
             p * r * (jx - jz) - p * h_rotor,
             p * q * (jy - jx))
+
+
+def rotor_momentum(thrusts, i_rotor: float, k_f: float, skip: int = 0) -> float:
+    """The rotors' net spin momentum about body z, kg m^2/s, at the thrusts (N) of rotors 1..4,
+    without rotor ``skip`` (1..4; 0: all four): each spins at sqrt(f / k_f) (eq. 4), its
+    momentum counted against its yaw reaction."""
+    h = 0.0
+    for i in range(4):
+        if i == skip - 1:
+            continue
+        h -= YAW_SIGN[i] * i_rotor * math.sqrt(max(thrusts[i], 0.0) / k_f)
+    return h
 
 
 def body_z_axis(phi: float, theta: float, psi: float):

@@ -2,8 +2,10 @@
 controller's fault-mode LQR gains.
 
 The controller's (:func:`fault_gains`): the two-rotor attitude model :func:`fault_model` at each
-yaw rate of :data:`FAULT_RATE_GRID`, ``control.lqr`` with :data:`FAULT_WEIGHTS`, written into
-``components/controller_gains.py`` (docs/design.md, controller deviation 2).
+yaw rate of :data:`FAULT_RATE_GRID`, ``control.lqr`` with :data:`FAULT_WEIGHTS`; the rates the
+body passes through as it spins up after the loss take the finite-horizon LQR along that spin-up
+instead (:func:`spin_up_gains`); written into ``components/controller_gains.py`` (docs/design.md,
+controller deviation 2).
 
 The detector's: run ``quadfdi design`` after changing the airframe or the poles: it linearizes the observer
 model at hover, places the poles of A_lin - L C with python-control (``control.place``), solves

@@ -5,7 +5,7 @@ import random
 import pytest
 
 from quadfdi.components.airframe import HUMMINGBIRD
-from quadfdi.components.allocation import allocate3, allocate4, inverse_mixers
+from quadfdi.components.allocation import allocate3, allocate4, allocate4_lowering, inverse_mixers
 from quadfdi.components.controller import DEFAULT_CONTROLLER, Controller, ControllerParams
 from quadfdi.components.errors import ParameterError
 from quadfdi.components.params import with_values
@@ -228,11 +228,13 @@ def test_an_alarm_without_an_isolated_rotor_releases_yaw():
     """While the detector's decision is up and no rotor is isolated, the normal mode commands no
     yaw torque (alarm_yaw_release 1, the default): with a yaw error to answer the commands'
     tau_psi (eq. 4) is zero, roll, pitch and thrust are answered as without the alarm; with
-    alarm_yaw_release 0, or without the alarm, the yaw error is answered."""
+    alarm_yaw_release 0, or without the alarm, the yaw error is answered (alarm_lowering off:
+    the next test)."""
     p = HUMMINGBIRD
 
     def yaw_torque(fault, release):
-        c = Controller(dataclasses.replace(DEFAULT_CONTROLLER, alarm_yaw_release=release))
+        c = Controller(dataclasses.replace(DEFAULT_CONTROLLER, alarm_yaw_release=release,
+                                           alarm_lowering=0.0))
         c.u[IDX["pos[3]"]] = c.u[IDX["pos_ref[3]"]] = -2.0
         c.u[IDX["yaw_ref"]], c.u[IDX["eta[1]"]] = 0.3, 0.05
         c.u[IDX["fault"]] = fault
@@ -245,6 +247,43 @@ def test_an_alarm_without_an_isolated_rotor_releases_yaw():
     assert released[3] == pytest.approx(0.0, abs=1e-12) and flown[3] > 1e-3
     assert released[:3] == pytest.approx(flown[:3], rel=1e-9, abs=1e-12)
     assert yaw_torque(1, 0) == pytest.approx(flown, rel=1e-12, abs=1e-15)
+
+
+def test_lowering_allocation_gives_the_torques_with_no_rotor_above_its_share():
+    want = (7.0, 0.12, -0.05, 0.0)
+    f, plain = allocate4_lowering(MINV, FMAX, *want), alloc4(*want)
+    got = mix(f)
+    assert got[1:] == pytest.approx(want[1:], abs=1e-12)  # the torques as asked
+    assert max(f) == pytest.approx(want[0] / 4.0, abs=1e-12)  # at its share of the thrust asked
+    assert got[0] == pytest.approx(want[0] - 4.0 * (max(plain) - want[0] / 4.0), abs=1e-12)
+    assert all(a <= b + 1e-12 for a, b in zip(f, plain))  # no rotor pushes harder
+    assert allocate4_lowering(MINV, FMAX, 7.0, 0.0, 0.0, 0.0) == alloc4(7.0, 0.0, 0.0, 0.0)
+
+
+def test_an_alarm_gives_the_torques_by_lowering_rotors_for_alarm_lowering_seconds():
+    """In the first alarm_lowering (30 ms) of a decision with no rotor isolated the normal mode's
+    roll and pitch torques come from lowering rotors only (a lost rotor cannot push, so the one
+    opposite goes down twice as far); after that, and without the alarm, the allocation is
+    allocate4's."""
+    def commands(fault, steps):
+        c = Controller()
+        c.u[IDX["pos[3]"]] = c.u[IDX["pos_ref[3]"]] = -2.0
+        c.u[IDX["eta[1]"]] = 0.05
+        c.u[IDX["fault"]] = fault
+        for k in range(steps):
+            c.step(k * 1e-3, 1e-3)
+        return [c.get(f"thrust_cmd[{i}]") for i in (1, 2, 3, 4)], c
+
+    for steps in (1, 30):
+        (low, c), (flown, _) = commands(1, steps), commands(0, steps)
+        t_low, t_flown = mix(low), mix(flown)
+        assert t_low[1:3] == pytest.approx(t_flown[1:3], rel=1e-9)  # roll and pitch as asked
+        assert max(low) <= t_flown[0] / 4.0 + 1e-9 < max(flown)  # none pushes above its share
+        assert t_low[0] < t_flown[0] - 0.1  # the collective pays for it
+        assert c.alarm_time == pytest.approx(steps * 1e-3)
+    (late, c), (flown, _) = commands(1, 31), commands(0, 31)
+    assert late == pytest.approx(flown, rel=1e-9)  # 30 ms on: allocate4, pushing again
+    assert c.get_state()["alarm_time"] == pytest.approx(0.031)
 
 
 def test_two_rotor_collective():
