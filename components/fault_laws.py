@@ -4,8 +4,8 @@ parameters ``p`` and the measured state (the stateful part, the motor model and 
 
 * :func:`two_rotor_torques` (``fault_law`` 2, the default): two-rotor flight, the LQR on the
   thrust axis of ``orchestrator/design.fault_model`` scheduled on the yaw rate, with the gains of
-  :mod:`.controller_gains` (Mueller & D'Andrea, "Relaxed hover solutions for multicopters",
-  IJRR 2016);
+  :mod:`.controller_gains` (over the spin-up after a loss, those of the finite-horizon LQR along
+  it; Mueller & D'Andrea, "Relaxed hover solutions for multicopters", IJRR 2016);
 * :func:`reduced_torques` (``fault_law`` 1): reduced-attitude SMC of the thrust direction (the
   paper's ref. [37]);
 * :func:`euler_torques` (``fault_law`` 0): the paper's eq. (22) on roll and pitch only.
