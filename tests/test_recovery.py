@@ -76,7 +76,8 @@ def test_a_total_loss_in_the_turn_after_a_switch(tmp_path):
     """Rotor 1 lost 0.275 s after the 5 s waypoint switch, the worst flight of the recovery
     campaign with the frozen-rate fault-mode gains (0.83 m there). The body spins up through
     zero gyroscopic coupling in its first 0.2 s; the spin-up gains (``design.spin_up_gains``)
-    plan the pair's torque through it: 0.64 m at this seed, 0.82 m with the frozen-rate gains."""
+    plan the pair's torque through it: 0.64 m at this seed (0.57 m with the lowering allocation
+    during the detection, controller deviation 8), 0.82 m with the frozen-rate gains."""
     import json
 
     from quadfdi.orchestrator.run import run_scenario
