@@ -35,8 +35,8 @@ from .paths import SYSTEM_DIR
 
 __all__ = ["FAULT_WEIGHTS", "FAULT_RATE_GRID", "SPIN_UP_END", "fault_model", "fault_gains",
            "spin_up", "spin_up_gains", "POLES", "DEFAULT_PROFILE", "DESIGN_STEP", "ROTATION",
-           "TRANSLATION", "pole_list", "linearize_hover", "design_gains", "noise_gains", "gains_text", "write_gains_module",
-           "create_command_parser"]
+           "TRANSLATION", "pole_list", "linearize_hover", "design_gains", "noise_gains",
+           "gains_text", "write_gains_module", "create_command_parser"]
 
 #: the communication step the noise gains are computed for, s
 DESIGN_STEP = 0.001
