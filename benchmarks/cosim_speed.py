@@ -19,6 +19,10 @@ of the system (that component steps every n base steps: the SSD's ``osp:StepSize
 libcosim reads too), side by side with the single-rate runs, and the ratios multi-rate /
 single-rate are printed.
 
+The engine table: our master's in-process, cosim and cosim with the FMUs' direct lane switched
+off (``QUADFDI_FMU_LANE=0``: every FMI call through pythonfmu's layer, as before the lane; see
+docs/fmus.md) alternate twice and the fastest of each is kept; libcosim runs once.
+
 Default scenario: ssp/scenarios/square_rotor2_loss.json (square course, rotor 2 lost at 3 s,
 20 s at 1 ms). Every engine records every output at every step (our master's Recorder,
 libcosim's time-series observer). "run" is initialization plus stepping (our master's
@@ -188,14 +192,35 @@ def profile_cosim(scenario: Path, seconds: float, fmu_dir: Path, work: Path) -> 
     return text.getvalue()
 
 
+def lane_off_run(scenario: Path, fmu_dir: Path, out: Path) -> dict:
+    """A cosim run with the native layer's direct lane switched off (docs/fmus.md): every FMI
+    call through pythonfmu's layer. Each run extracts its FMUs anew, so their libraries are
+    loaded again and read the switch."""
+    old = os.environ.get("QUADFDI_FMU_LANE")
+    os.environ["QUADFDI_FMU_LANE"] = "0"
+    try:
+        return master_run(scenario, "cosim", fmu_dir, out)
+    finally:
+        if old is None:
+            os.environ.pop("QUADFDI_FMU_LANE", None)
+        else:
+            os.environ["QUADFDI_FMU_LANE"] = old
+
+
 def engine_rows(scenario: Path, sc, fmu_dir: Path, system: Path, work: Path,
-                skip_libcosim: bool) -> dict:
-    """Run and print the three engines on ``scenario``; ``{engine: s per step}``."""
-    cos = master_run(scenario, "cosim", fmu_dir, work / "cosim")
-    inp = master_run(scenario, "inprocess", fmu_dir, work / "inprocess")
+                skip_libcosim: bool, best_of: int = 2) -> dict:
+    """Run and print the engines on ``scenario`` (our master's three runs alternating,
+    ``best_of`` times each, the fastest kept); ``{engine: s per step}``."""
+    runs: dict[str, list] = defaultdict(list)
+    for _ in range(max(best_of, 1)):
+        runs["cos"].append(master_run(scenario, "cosim", fmu_dir, work / "cosim"))
+        runs["inp"].append(master_run(scenario, "inprocess", fmu_dir, work / "inprocess"))
+        runs["off"].append(lane_off_run(scenario, fmu_dir, work / "cosim-lane-off"))
+    cos, inp, off = (min(runs[k], key=lambda r: r["wall_time"]) for k in ("cos", "inp", "off"))
     lc = None if skip_libcosim else libcosim_run(scenario, system)
     rows = [("our master, inprocess", inp["wall_time"], inp["steps"], inp["status"], None),
-            ("our master, cosim (fmpy)", cos["wall_time"], cos["steps"], cos["status"], None)]
+            ("our master, cosim (fmpy)", cos["wall_time"], cos["steps"], cos["status"], None),
+            ("cosim, lane off", off["wall_time"], off["steps"], off["status"], None)]
     if lc is not None:
         rows.append(("libcosim (libcosimpy)", lc["run"], lc["steps"], lc["status"], lc["load"]))
     print(f"{'engine':<26}{'run s':>9}{'us/step':>10}{'x real time':>13}  status")
@@ -206,7 +231,8 @@ def engine_rows(scenario: Path, sc, fmu_dir: Path, system: Path, work: Path,
               f"{sim / wall:13.2f}  {status} at {sim:g} s{extra}")
     per = {n: w / max(s, 1) for n, w, s, _, _ in rows}
     c, i = per["our master, cosim (fmpy)"], per["our master, inprocess"]
-    text = f"ratios per step: cosim / inprocess = {c / i:.2f}"
+    text = (f"ratios per step (best of {max(best_of, 1)}): cosim / inprocess = {c / i:.2f}, "
+            f"cosim / cosim with the lane off = {c / per['cosim, lane off']:.2f}")
     if lc is not None:
         lcs = per["libcosim (libcosimpy)"]
         text += f", cosim / libcosim = {c / lcs:.2f}, libcosim / inprocess = {lcs / i:.2f}"

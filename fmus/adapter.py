@@ -36,6 +36,7 @@ import json
 import math
 import operator
 import sys
+from array import array
 
 import pythonfmu
 from pythonfmu import Fmi2Slave, Integer, Real
@@ -70,6 +71,10 @@ class ComponentSlave(Fmi2Slave):
         self.description = " ".join(doc.split("\n\n")[0].split())  # the first paragraph
         self._inst = self._instance_mod.Instance(self._cls)
         self._register()
+        self._lane_arrays: tuple = ()
+        # the native layer's direct lane takes the new slave from here (fmus/native/
+        # quadfdi_fmi2.c, "the direct lane"); in any other host nobody reads it
+        sys._quadfdi_fmu_slave = self
 
     # --- variables -----------------------------------------------------------------------
     def _component_class(self) -> type:
@@ -162,6 +167,79 @@ class ComponentSlave(Fmi2Slave):
         if not self._fast_set(vrs, values):
             super().set_integer(vrs, values)
 
+    # --- the direct lane of the native layer ---------------------------------------------
+    # While stepping, the native layer keeps the inputs and outputs in arrays shared with this
+    # slave: fmi2Set/Get of inputs and outputs are copies in C, fmi2DoStep calls _lane_step.
+    # The arrays hold the same doubles (and C ints) as u and y; an input array mirrors u
+    # (filled at opening, pulled after every call that goes through pythonfmu's layer).
+    def _lane_open(self):
+        """Open the lane (native fmi2ExitInitializationMode): ``(n_map, address, value
+        references)`` for the real inputs, integer inputs, real outputs and integer outputs, as
+        one flat tuple; None when not stepping."""
+        if self._inst.phase != self._stepping:
+            return None
+        kinds = []
+        for vars_, ix in ((self._cls.INPUTS, self._in_ix), (self._cls.OUTPUTS, self._out_ix)):
+            for integer in (False, True):
+                pairs = sorted((i, vr) for vr, i in ix.items()
+                               if (vars_[i].type == "Integer") == integer)
+                kinds.append(([i for i, _ in pairs], [vr for _, vr in pairs], integer))
+        arrays = tuple(array("i" if integer else "d", [0] * len(idx)) for idx, _, integer in kinds)
+        self._lane_arrays = arrays
+        (self._lane_rin_ix, _, _), (self._lane_iin_ix, _, _) = kinds[0], kinds[1]
+        self._lane_rin_runs = _runs(kinds[0][0])
+        self._lane_rout_runs = _runs(kinds[2][0])
+        self._lane_ipick = _picker(kinds[3][0]) if kinds[3][0] else None
+        out: list = [len(self.vars)]
+        for (idx, vrs, _), arr in zip(kinds, arrays):
+            out += [arr.buffer_info()[0] if idx else 0, tuple(vrs)]
+        self._lane_pull()
+        return tuple(out)
+
+    def _lane_sync(self) -> bool:
+        """The inputs written into the lane's arrays, into u (as fmi2Set* would)."""
+        rin, iin = self._lane_arrays[0], self._lane_arrays[1]
+        u = self._inst.u
+        for in_u, in_array in self._lane_rin_runs:
+            u[in_u] = rin[in_array]
+        for i, v in zip(self._lane_iin_ix, iin):
+            u[i] = v
+        self._inst.stale_outputs = True
+        return True
+
+    def _lane_pull(self) -> bool:
+        """u into the input arrays (after a call through pythonfmu's layer); False once the
+        instance is no longer stepping, which closes the lane."""
+        if self._inst.phase != self._stepping:
+            return False
+        rin, iin = self._lane_arrays[0], self._lane_arrays[1]
+        u = self._inst.u
+        rin[:] = array("d", [u[i] for i in self._lane_rin_ix])
+        iin[:] = array("i", [int(u[i]) for i in self._lane_iin_ix])
+        return True
+
+    def _lane_step(self, current_time: float, step_size: float, dirty: int) -> int:
+        """One fmi2DoStep through the lane: 0 when done; 1, not advanced, for a step the
+        native layer must make through pythonfmu's layer (a refused input or step size: that
+        path logs why and gives the status)."""
+        if dirty:
+            self._lane_sync()
+        inst = self._inst
+        if inst.phase != self._stepping:
+            return 1
+        try:
+            inst.do_step(current_time, step_size)
+        except Exception:
+            return 1
+        y = inst.component.y
+        arrays = self._lane_arrays
+        rout = arrays[2]
+        for in_y, in_array in self._lane_rout_runs:
+            rout[in_array] = array("d", y[in_y])
+        if self._lane_ipick is not None:
+            arrays[3][:] = array("i", [int(v) for v in self._lane_ipick(y)])
+        return 0
+
     def _input_getter(self, i: int):
         return lambda: self._inst.u[i]
 
@@ -240,6 +318,18 @@ class ComponentSlave(Fmi2Slave):
             return json.loads(state.decode("utf-8"))
         except (UnicodeDecodeError, ValueError) as exc:
             return {"format": None, "error": f"serialized state is not valid JSON ({exc})"}
+
+
+def _runs(idx: list[int]) -> list[tuple[slice, slice]]:
+    """``idx`` (increasing) as runs of consecutive indices: ``(slice of idx's values, slice of
+    positions in idx)`` each, so that ``a[positions] = b[values]`` copies a run at C speed."""
+    runs: list[tuple[slice, slice]] = []
+    start = 0
+    for k in range(1, len(idx) + 1):
+        if k == len(idx) or idx[k] != idx[k - 1] + 1:
+            runs.append((slice(idx[start], idx[k - 1] + 1), slice(start, k)))
+            start = k
+    return runs
 
 
 def _picker(idx: list[int]):

@@ -6,7 +6,8 @@
  * Python code, but it does not link libpython: it expects the host process to provide the
  * Python C API. A Python host does (fmpy, libcosimpy, ecospy); any other host fails to load it
  * ("undefined symbol: _Py_NoneStruct"). This layer provides it and then forwards every fmi2*
- * call to pythonfmu's layer:
+ * call to pythonfmu's layer (but for the inputs, outputs and steps of an FMU that is stepping,
+ * which take the direct lane described below):
  *
  *   1. If the process already has a Python (Py_IsInitialized is a global symbol), use it: a
  *      Python host changes nothing, same process, same interpreter, same results.
@@ -150,6 +151,20 @@ static pthread_mutex_t g_lock = PTHREAD_MUTEX_INITIALIZER;
 static int g_ready;              /* Python there and pythonfmu's layer loaded */
 static char g_failure[4096];     /* why not, once it failed (it is not tried again) */
 
+/* The direct lane (see "the direct lane" below): what one instance shares with its slave. */
+enum { REAL_IN, INT_IN, REAL_OUT, INT_OUT, N_KINDS };
+typedef struct {
+    void *slave;              /* the FMU's Python slave object (a reference of ours), or NULL */
+    void *step, *sync, *pull; /* its bound methods _lane_step, _lane_sync, _lane_pull, when open */
+    int open;                 /* stepping, with the arrays below */
+    int dirty;                /* inputs written here that the slave has not read yet */
+    int fresh;                /* the output arrays hold the slave's outputs as they are now */
+    size_t n_map;             /* value references 0 .. n_map - 1 are mapped */
+    int *slot[N_KINDS];       /* per kind: value reference -> index into its array, or -1 */
+    double *real_in, *real_out;
+    int *int_in, *int_out;
+} Lane;
+
 /* One instance: pythonfmu's, with the host's callbacks and the messages' first bad status. */
 typedef struct {
     fmi2Component inner;
@@ -159,6 +174,7 @@ typedef struct {
     size_t n_categories;
     char **categories;              /* the host's categories (none: all) */
     int first_bad;                  /* status of the call's first message >= fmi2Error, or -1 */
+    Lane lane;
 } Instance;
 
 /* --- small helpers -------------------------------------------------------------------------- */
@@ -511,6 +527,236 @@ static fmi2Status settle(const Instance *c, fmi2Status status)
         return settle(c, (expr));                                                      \
     } while (0)
 
+/* --- the direct lane ------------------------------------------------------------------------
+ *
+ * pythonfmu's layer costs 2-4 us a call (it builds a Python list of the value references, calls
+ * the slave's method through a format string and drains the log queue), 8-40 us of each FMU
+ * step at 1 ms. While the FMU steps, this layer keeps the slave's inputs and outputs in four
+ * arrays that the slave shares with it (ComponentSlave._lane_open: doubles and C ints, one slot
+ * per input or output): fmi2SetReal/SetInteger of inputs and fmi2GetReal/GetInteger of outputs
+ * are then copies here, with no Python at all, and fmi2DoStep is one call of the slave's
+ * _lane_step (inputs read from their arrays if written, Instance.do_step, outputs written).
+ * Every other call, and every call the lane does not cover (a parameter, an input read, a
+ * Boolean, a list that mixes kinds), goes to pythonfmu's layer as before, after the slave has
+ * read the inputs written here (_lane_sync) and followed, if the call may have changed them, by
+ * _lane_pull (the arrays from the slave; false once the slave is no longer stepping, which
+ * closes the lane). A step the slave refuses (a bad input or step size) returns 1 without
+ * advancing and is made again through pythonfmu's layer, which logs why and gives its status.
+ * The values are the same doubles either way: results do not change. The lane opens after
+ * fmi2ExitInitializationMode and closes at fmi2Terminate, fmi2Reset and fmi2FreeInstance;
+ * $QUADFDI_FMU_LANE=0 switches it off (for a measurement, or a host that wants pythonfmu's
+ * layer alone). */
+static struct {
+    int (*GILState_Ensure)(void);
+    void (*GILState_Release)(int);
+    void *(*Sys_GetObject)(const char *);
+    int (*Sys_SetObject)(const char *, void *);
+    void (*IncRef)(void *);
+    void (*DecRef)(void *);
+    void *(*Object_GetAttrString)(void *, const char *);
+    void *(*Object_CallObject)(void *, void *);
+    void *(*Object_CallFunction)(void *, const char *, ...);
+    int (*Object_IsTrue)(void *);
+    long (*Long_AsLong)(void *);
+    void *(*Long_AsVoidPtr)(void *);
+    long (*Tuple_Size)(void *);
+    void *(*Tuple_GetItem)(void *, long);
+    void (*Err_Clear)(void);
+    void *(*Err_Occurred)(void);
+} P;
+static int g_lane;  /* 1: the Python C API above is bound and the lane is not switched off */
+#define SLAVE_SLOT "_quadfdi_fmu_slave"  /* sys attribute a new ComponentSlave sets to itself */
+
+#define PY(field, symbol)                                                              \
+    if (!(*(void **)(&P.field) = dlsym(RTLD_DEFAULT, symbol))) return 0
+static int bind_lane(void)
+{
+    const char *off = getenv("QUADFDI_FMU_LANE");
+    if (off && strcmp(off, "0") == 0) return 0;
+    PY(GILState_Ensure, "PyGILState_Ensure"); PY(GILState_Release, "PyGILState_Release");
+    PY(Sys_GetObject, "PySys_GetObject"); PY(Sys_SetObject, "PySys_SetObject");
+    PY(IncRef, "Py_IncRef"); PY(DecRef, "Py_DecRef");
+    PY(Object_GetAttrString, "PyObject_GetAttrString");
+    PY(Object_CallObject, "PyObject_CallObject");
+    PY(Object_CallFunction, "PyObject_CallFunction"); PY(Object_IsTrue, "PyObject_IsTrue");
+    PY(Long_AsLong, "PyLong_AsLong"); PY(Long_AsVoidPtr, "PyLong_AsVoidPtr");
+    PY(Tuple_Size, "PyTuple_Size"); PY(Tuple_GetItem, "PyTuple_GetItem");
+    PY(Err_Clear, "PyErr_Clear"); PY(Err_Occurred, "PyErr_Occurred");
+    return 1;
+}
+#undef PY
+
+static void drop(void **obj)  /* GIL held */
+{
+    if (*obj) P.DecRef(*obj);
+    *obj = NULL;
+}
+
+/* Close the lane (GIL held): the slave keeps the values, this layer forgets the arrays. */
+static void lane_close(Lane *l)
+{
+    l->open = l->dirty = l->fresh = 0;
+    drop(&l->step); drop(&l->sync); drop(&l->pull);
+    for (int k = 0; k < N_KINDS; ++k) {
+        free(l->slot[k]);
+        l->slot[k] = NULL;
+    }
+    l->n_map = 0;
+    l->real_in = l->real_out = NULL;
+    l->int_in = l->int_out = NULL;
+}
+
+/* Before pythonfmu's instantiate or reset runs the slave's constructor (GIL held). */
+static void lane_expect_slave(void)
+{
+    if (!g_lane) return;
+    if (P.Sys_SetObject(SLAVE_SLOT, NULL) != 0) P.Err_Clear();
+    if (P.Err_Occurred()) P.Err_Clear();
+}
+
+/* After it (GIL held): the slave the constructor left, if it is ours. */
+static void lane_take_slave(Lane *l)
+{
+    if (!g_lane) return;
+    lane_close(l);
+    drop(&l->slave);
+    void *s = P.Sys_GetObject(SLAVE_SLOT);  /* borrowed */
+    if (!s) {
+        if (P.Err_Occurred()) P.Err_Clear();
+        return;
+    }
+    P.IncRef(s);
+    l->slave = s;
+    if (P.Sys_SetObject(SLAVE_SLOT, NULL) != 0) P.Err_Clear();
+}
+
+/* The arrays of one kind from _lane_open's tuple: (address, value references). */
+static int lane_kind(Lane *l, void *tuple, int kind, void **array)
+{
+    void *addr = P.Tuple_GetItem(tuple, 1 + 2 * kind);
+    void *vrs = P.Tuple_GetItem(tuple, 2 + 2 * kind);
+    if (!addr || !vrs) return -1;
+    *array = P.Long_AsVoidPtr(addr);
+    long n = P.Tuple_Size(vrs);
+    if (n < 0 || P.Err_Occurred()) return -1;
+    if (n > 0 && !*array) return -1;
+    l->slot[kind] = malloc((l->n_map ? l->n_map : 1) * sizeof(int));
+    if (!l->slot[kind]) return -1;
+    for (size_t i = 0; i < l->n_map; ++i) l->slot[kind][i] = -1;
+    for (long i = 0; i < n; ++i) {
+        long vr = P.Long_AsLong(P.Tuple_GetItem(vrs, i));
+        if (vr < 0 || (size_t)vr >= l->n_map) return -1;
+        l->slot[kind][vr] = (int)i;
+    }
+    return 0;
+}
+
+/* Open the lane once the slave steps (after fmi2ExitInitializationMode). */
+static void lane_open(Lane *l)
+{
+    if (!g_lane || !l->slave) return;
+    int gil = P.GILState_Ensure();
+    lane_close(l);
+    void *fn = P.Object_GetAttrString(l->slave, "_lane_open");
+    void *t = fn ? P.Object_CallObject(fn, NULL) : NULL;
+    if (fn) P.DecRef(fn);
+    int ok = t && P.Tuple_Size(t) == 9;
+    if (ok) {
+        l->n_map = (size_t)P.Long_AsLong(P.Tuple_GetItem(t, 0));
+        ok = !P.Err_Occurred()
+             && lane_kind(l, t, REAL_IN, (void **)&l->real_in) == 0
+             && lane_kind(l, t, INT_IN, (void **)&l->int_in) == 0
+             && lane_kind(l, t, REAL_OUT, (void **)&l->real_out) == 0
+             && lane_kind(l, t, INT_OUT, (void **)&l->int_out) == 0
+             && (l->step = P.Object_GetAttrString(l->slave, "_lane_step"))
+             && (l->sync = P.Object_GetAttrString(l->slave, "_lane_sync"))
+             && (l->pull = P.Object_GetAttrString(l->slave, "_lane_pull"));
+    }
+    if (t) P.DecRef(t);
+    if (ok) l->open = 1;
+    else lane_close(l);
+    if (P.Err_Occurred()) P.Err_Clear();
+    P.GILState_Release(gil);
+}
+
+/* Call a no-argument method of the slave; its truth, 0 on an exception. */
+static int lane_call(void *method)
+{
+    int gil = P.GILState_Ensure();
+    void *r = P.Object_CallObject(method, NULL);
+    int truth = r ? P.Object_IsTrue(r) == 1 : 0;
+    if (r) P.DecRef(r);
+    if (P.Err_Occurred()) P.Err_Clear();
+    P.GILState_Release(gil);
+    return truth;
+}
+
+/* Before a call to pythonfmu's layer: the slave reads the inputs written here. */
+static void lane_flush(Lane *l)
+{
+    if (l->open && l->dirty) {
+        l->dirty = 0;
+        if (!lane_call(l->sync)) {
+            int gil = P.GILState_Ensure();
+            lane_close(l);
+            P.GILState_Release(gil);
+        }
+    }
+}
+
+/* After a call to pythonfmu's layer that may have changed inputs, outputs or the phase. */
+static void lane_after(Lane *l)
+{
+    if (!l->open) return;
+    l->fresh = 0;
+    if (!lane_call(l->pull)) {
+        int gil = P.GILState_Ensure();
+        lane_close(l);
+        P.GILState_Release(gil);
+    }
+}
+
+/* One step through the lane: 0 done, else not done (the caller goes through pythonfmu). */
+static int lane_step(Lane *l, double t, double dt)
+{
+    int gil = P.GILState_Ensure();
+    void *r = P.Object_CallFunction(l->step, "ddi", t, dt, l->dirty);
+    long rc = 1;
+    if (r) {
+        rc = P.Long_AsLong(r);
+        P.DecRef(r);
+    }
+    if (P.Err_Occurred()) {
+        P.Err_Clear();
+        rc = 1;
+    }
+    P.GILState_Release(gil);
+    l->dirty = 0;
+    l->fresh = rc == 0;
+    return rc == 0 ? 0 : 1;
+}
+
+/* Are all of vr[] of this kind (and the outputs current, for an output kind)? */
+static int lane_covers(const Lane *l, int kind, const fmi2ValueReference vr[], size_t nvr)
+{
+    if (!l->open || (kind >= REAL_OUT && !l->fresh)) return 0;
+    const int *slot = l->slot[kind];
+    for (size_t i = 0; i < nvr; ++i)
+        if (vr[i] >= l->n_map || slot[vr[i]] < 0) return 0;
+    return 1;
+}
+
+/* A call to pythonfmu's layer: flush first; after a call that may change the instance, pull. */
+#define FORWARD(changes, expr)                                                         \
+    do {                                                                               \
+        if (!c) return fmi2Error;                                                      \
+        lane_flush(&c->lane);                                                          \
+        c->first_bad = -1;                                                             \
+        fmi2Status status_ = settle(c, (expr));                                        \
+        if (changes) lane_after(&c->lane);                                             \
+        return status_;                                                                \
+    } while (0)
+
 /* --- the FMI 2.0 functions ------------------------------------------------------------------ */
 EXPORT const char *fmi2GetTypesPlatform(void) { return "default"; }
 
@@ -530,9 +776,10 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
     pthread_mutex_lock(&g_lock);
     if (!g_ready && !g_failure[0]) {
         why[0] = '\0';
-        if (ensure_python(resources, why, sizeof why) == 0 && load_inner(why, sizeof why) == 0)
+        if (ensure_python(resources, why, sizeof why) == 0 && load_inner(why, sizeof why) == 0) {
             g_ready = 1;
-        else
+            g_lane = bind_lane();
+        } else
             snprintf(g_failure, sizeof g_failure, "%s", why);
     }
     pthread_mutex_unlock(&g_lock);
@@ -553,7 +800,13 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
     c->logging = loggingOn == fmi2True;
     c->first_bad = -1;
     snprintf(uri, sizeof uri, "file://%s", resources);
+    /* the GIL held across pythonfmu's instantiate (it takes it again, which a thread may): no
+       other thread's slave can take the sys attribute the new slave sets before we read it */
+    int gil = g_lane ? P.GILState_Ensure() : 0;
+    lane_expect_slave();
     c->inner = F.Instantiate(instanceName, fmuType, fmuGUID, uri, &c->relay, visible, fmi2True);
+    if (c->inner) lane_take_slave(&c->lane);
+    if (g_lane) P.GILState_Release(gil);
     if (!c->inner) {
         free(c);
         return NULL;
@@ -573,6 +826,12 @@ EXPORT void fmi2FreeInstance(fmi2Component component)
 {
     Instance *c = (Instance *)component;
     if (!c) return;
+    if (g_lane) {
+        int gil = P.GILState_Ensure();
+        lane_close(&c->lane);
+        drop(&c->lane.slave);
+        P.GILState_Release(gil);
+    }
     F.FreeInstance(c->inner);
     drop_categories(c);
     free(c);
@@ -603,120 +862,163 @@ EXPORT fmi2Status fmi2SetupExperiment(fmi2Component component, fmi2Boolean toler
                                       fmi2Boolean stopTimeDefined, fmi2Real stopTime)
 {
     Instance *c = C;
-    CALL(F.SetupExperiment(INNER, toleranceDefined, tolerance, startTime, stopTimeDefined,
-                           stopTime));
+    FORWARD(1, F.SetupExperiment(INNER, toleranceDefined, tolerance, startTime, stopTimeDefined,
+                                 stopTime));
 }
 
 EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component component)
 {
     Instance *c = C;
-    CALL(F.EnterInitializationMode(INNER));
+    FORWARD(1, F.EnterInitializationMode(INNER));
 }
 
 EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component component)
 {
     Instance *c = C;
-    CALL(F.ExitInitializationMode(INNER));
+    if (!c) return fmi2Error;
+    lane_flush(&c->lane);
+    c->first_bad = -1;
+    fmi2Status status = settle(c, F.ExitInitializationMode(INNER));
+    if (status <= fmi2Warning) lane_open(&c->lane);
+    return status;
 }
 
 EXPORT fmi2Status fmi2Terminate(fmi2Component component)
 {
     Instance *c = C;
+    if (!c) return fmi2Error;
+    lane_flush(&c->lane);
+    if (c->lane.open) {
+        int gil = P.GILState_Ensure();
+        lane_close(&c->lane);
+        P.GILState_Release(gil);
+    }
     CALL(F.Terminate(INNER));
 }
 
 EXPORT fmi2Status fmi2Reset(fmi2Component component)
 {
     Instance *c = C;
-    CALL(F.Reset(INNER));
+    if (!c) return fmi2Error;
+    lane_flush(&c->lane);
+    c->first_bad = -1;
+    /* pythonfmu's reset builds a new slave: take it as at instantiation */
+    int gil = g_lane ? P.GILState_Ensure() : 0;
+    lane_expect_slave();
+    fmi2Status status = settle(c, F.Reset(INNER));
+    lane_take_slave(&c->lane);
+    if (g_lane) P.GILState_Release(gil);
+    return status;
 }
 
 EXPORT fmi2Status fmi2GetReal(fmi2Component component, const fmi2ValueReference vr[],
                               size_t nvr, fmi2Real value[])
 {
     Instance *c = C;
-    CALL(F.GetReal(INNER, vr, nvr, value));
+    if (c && lane_covers(&c->lane, REAL_OUT, vr, nvr)) {
+        const int *slot = c->lane.slot[REAL_OUT];
+        for (size_t i = 0; i < nvr; ++i) value[i] = c->lane.real_out[slot[vr[i]]];
+        return fmi2OK;
+    }
+    FORWARD(0, F.GetReal(INNER, vr, nvr, value));
 }
 
 EXPORT fmi2Status fmi2GetInteger(fmi2Component component, const fmi2ValueReference vr[],
                                  size_t nvr, fmi2Integer value[])
 {
     Instance *c = C;
-    CALL(F.GetInteger(INNER, vr, nvr, value));
+    if (c && lane_covers(&c->lane, INT_OUT, vr, nvr)) {
+        const int *slot = c->lane.slot[INT_OUT];
+        for (size_t i = 0; i < nvr; ++i) value[i] = c->lane.int_out[slot[vr[i]]];
+        return fmi2OK;
+    }
+    FORWARD(0, F.GetInteger(INNER, vr, nvr, value));
 }
 
 EXPORT fmi2Status fmi2GetBoolean(fmi2Component component, const fmi2ValueReference vr[],
                                  size_t nvr, fmi2Boolean value[])
 {
     Instance *c = C;
-    CALL(F.GetBoolean(INNER, vr, nvr, value));
+    FORWARD(0, F.GetBoolean(INNER, vr, nvr, value));
 }
 
 EXPORT fmi2Status fmi2GetString(fmi2Component component, const fmi2ValueReference vr[],
                                 size_t nvr, fmi2String value[])
 {
     Instance *c = C;
-    CALL(F.GetString(INNER, vr, nvr, value));
+    FORWARD(0, F.GetString(INNER, vr, nvr, value));
 }
 
 EXPORT fmi2Status fmi2SetReal(fmi2Component component, const fmi2ValueReference vr[],
                               size_t nvr, const fmi2Real value[])
 {
     Instance *c = C;
-    CALL(F.SetReal(INNER, vr, nvr, value));
+    if (c && lane_covers(&c->lane, REAL_IN, vr, nvr)) {
+        const int *slot = c->lane.slot[REAL_IN];
+        for (size_t i = 0; i < nvr; ++i) c->lane.real_in[slot[vr[i]]] = value[i];
+        if (nvr) c->lane.dirty = 1;
+        return fmi2OK;
+    }
+    FORWARD(1, F.SetReal(INNER, vr, nvr, value));
 }
 
 EXPORT fmi2Status fmi2SetInteger(fmi2Component component, const fmi2ValueReference vr[],
                                  size_t nvr, const fmi2Integer value[])
 {
     Instance *c = C;
-    CALL(F.SetInteger(INNER, vr, nvr, value));
+    if (c && lane_covers(&c->lane, INT_IN, vr, nvr)) {
+        const int *slot = c->lane.slot[INT_IN];
+        for (size_t i = 0; i < nvr; ++i) c->lane.int_in[slot[vr[i]]] = value[i];
+        if (nvr) c->lane.dirty = 1;
+        return fmi2OK;
+    }
+    FORWARD(1, F.SetInteger(INNER, vr, nvr, value));
 }
 
 EXPORT fmi2Status fmi2SetBoolean(fmi2Component component, const fmi2ValueReference vr[],
                                  size_t nvr, const fmi2Boolean value[])
 {
     Instance *c = C;
-    CALL(F.SetBoolean(INNER, vr, nvr, value));
+    FORWARD(1, F.SetBoolean(INNER, vr, nvr, value));
 }
 
 EXPORT fmi2Status fmi2SetString(fmi2Component component, const fmi2ValueReference vr[],
                                 size_t nvr, const fmi2String value[])
 {
     Instance *c = C;
-    CALL(F.SetString(INNER, vr, nvr, value));
+    FORWARD(1, F.SetString(INNER, vr, nvr, value));
 }
 
 EXPORT fmi2Status fmi2GetFMUstate(fmi2Component component, fmi2FMUstate *state)
 {
     Instance *c = C;
-    CALL(F.GetFMUstate(INNER, state));
+    FORWARD(0, F.GetFMUstate(INNER, state));
 }
 
 EXPORT fmi2Status fmi2SetFMUstate(fmi2Component component, fmi2FMUstate state)
 {
     Instance *c = C;
-    CALL(F.SetFMUstate(INNER, state));
+    FORWARD(1, F.SetFMUstate(INNER, state));
 }
 
 EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component component, fmi2FMUstate *state)
 {
     Instance *c = C;
-    CALL(F.FreeFMUstate(INNER, state));
+    FORWARD(0, F.FreeFMUstate(INNER, state));
 }
 
 EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component component, fmi2FMUstate state,
                                              size_t *size)
 {
     Instance *c = C;
-    CALL(F.SerializedFMUstateSize(INNER, state, size));
+    FORWARD(0, F.SerializedFMUstateSize(INNER, state, size));
 }
 
 EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component component, fmi2FMUstate state,
                                         fmi2Byte serializedState[], size_t size)
 {
     Instance *c = C;
-    CALL(F.SerializeFMUstate(INNER, state, serializedState, size));
+    FORWARD(0, F.SerializeFMUstate(INNER, state, serializedState, size));
 }
 
 EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component component,
@@ -724,7 +1026,7 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component component,
                                           fmi2FMUstate *state)
 {
     Instance *c = C;
-    CALL(F.DeSerializeFMUstate(INNER, serializedState, size, state));
+    FORWARD(0, F.DeSerializeFMUstate(INNER, serializedState, size, state));
 }
 
 EXPORT fmi2Status fmi2GetDirectionalDerivative(fmi2Component component,
@@ -735,8 +1037,8 @@ EXPORT fmi2Status fmi2GetDirectionalDerivative(fmi2Component component,
                                                fmi2Real dvUnknown[])
 {
     Instance *c = C;
-    CALL(F.GetDirectionalDerivative(INNER, vUnknown_ref, nUnknown, vKnown_ref, nKnown, dvKnown,
-                                    dvUnknown));
+    FORWARD(0, F.GetDirectionalDerivative(INNER, vUnknown_ref, nUnknown, vKnown_ref, nKnown,
+                                          dvKnown, dvUnknown));
 }
 
 EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component component,
@@ -745,7 +1047,7 @@ EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component component,
                                               const fmi2Real value[])
 {
     Instance *c = C;
-    CALL(F.SetRealInputDerivatives(INNER, vr, nvr, order, value));
+    FORWARD(1, F.SetRealInputDerivatives(INNER, vr, nvr, order, value));
 }
 
 EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component component,
@@ -753,7 +1055,7 @@ EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component component,
                                                const fmi2Integer order[], fmi2Real value[])
 {
     Instance *c = C;
-    CALL(F.GetRealOutputDerivatives(INNER, vr, nvr, order, value));
+    FORWARD(0, F.GetRealOutputDerivatives(INNER, vr, nvr, order, value));
 }
 
 EXPORT fmi2Status fmi2DoStep(fmi2Component component, fmi2Real currentCommunicationPoint,
@@ -761,47 +1063,60 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component component, fmi2Real currentCommunicat
                              fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
     Instance *c = C;
-    CALL(F.DoStep(INNER, currentCommunicationPoint, communicationStepSize,
-                  noSetFMUStatePriorToCurrentPoint));
+    if (c && c->lane.open
+            && lane_step(&c->lane, currentCommunicationPoint, communicationStepSize) == 0)
+        return fmi2OK;
+    /* refused by the slave (or no lane): pythonfmu's layer steps, or logs why it cannot */
+    FORWARD(1, F.DoStep(INNER, currentCommunicationPoint, communicationStepSize,
+                        noSetFMUStatePriorToCurrentPoint));
 }
 
 EXPORT fmi2Status fmi2CancelStep(fmi2Component component)
 {
     Instance *c = C;
-    CALL(F.CancelStep(INNER));
+    FORWARD(1, F.CancelStep(INNER));
 }
 
 EXPORT fmi2Status fmi2GetStatus(fmi2Component component, const fmi2StatusKind s,
                                 fmi2Status *value)
 {
     Instance *c = C;
-    CALL(F.GetStatus(INNER, s, value));
+    FORWARD(0, F.GetStatus(INNER, s, value));
 }
 
 EXPORT fmi2Status fmi2GetRealStatus(fmi2Component component, const fmi2StatusKind s,
                                     fmi2Real *value)
 {
     Instance *c = C;
-    CALL(F.GetRealStatus(INNER, s, value));
+    FORWARD(0, F.GetRealStatus(INNER, s, value));
 }
 
 EXPORT fmi2Status fmi2GetIntegerStatus(fmi2Component component, const fmi2StatusKind s,
                                        fmi2Integer *value)
 {
     Instance *c = C;
-    CALL(F.GetIntegerStatus(INNER, s, value));
+    FORWARD(0, F.GetIntegerStatus(INNER, s, value));
 }
 
 EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component component, const fmi2StatusKind s,
                                        fmi2Boolean *value)
 {
     Instance *c = C;
-    CALL(F.GetBooleanStatus(INNER, s, value));
+    FORWARD(0, F.GetBooleanStatus(INNER, s, value));
 }
 
 EXPORT fmi2Status fmi2GetStringStatus(fmi2Component component, const fmi2StatusKind s,
                                       fmi2String *value)
 {
     Instance *c = C;
-    CALL(F.GetStringStatus(INNER, s, value));
+    FORWARD(0, F.GetStringStatus(INNER, s, value));
+}
+
+/* Not FMI: the lane's state for tests and benchmarks: -1 switched off or not available, else
+   1 (open) + 2 (outputs current) + 4 (inputs written, not yet read by the slave). */
+EXPORT int quadfdiLaneState(fmi2Component component)
+{
+    const Instance *c = (const Instance *)component;
+    if (!c || !g_lane) return -1;
+    return c->lane.open + 2 * c->lane.fresh + 4 * c->lane.dirty;
 }

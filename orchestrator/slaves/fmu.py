@@ -21,6 +21,7 @@ log that refusal as an error).
 from __future__ import annotations
 
 import ctypes
+import operator
 import shutil
 import tempfile
 from pathlib import Path
@@ -87,6 +88,10 @@ class FmuSlave(Slave):
         # the values of all batches, concatenated, put back into output order by one permutation
         where = {i: n for n, i in enumerate(order)}
         self._out_perm = [where[i] for i in range(len(outs))]
+        # one C-level pick for the permutation (None: already in output order)
+        self._out_pick = (None if self._out_perm == sorted(self._out_perm)
+                          else _picker(self._out_perm))
+        self._out_plain = all(b[0] in ("Real", "Integer") for b in self._out_batches)
         self._only_real = [b[0] for b in self._out_batches] in ([], ["Real"])
         self._set_cache: dict[tuple, list] = {}
         extract(str(self.path), unzipdir=self._unzip)
@@ -112,8 +117,6 @@ class FmuSlave(Slave):
         f = self._fmu._functions
         self._get = {fam: f[f"fmi2Get{fam}"] for fam in _FAMILIES}
         self._set = {fam: f[f"fmi2Set{fam}"] for fam in _FAMILIES}
-        self._get_real = self._get["Real"]
-        self._do_step = f["fmi2DoStep"]
         self._raw = f
         self._instantiated = False
         self._fatal = False
@@ -138,10 +141,31 @@ class FmuSlave(Slave):
             raise SlaveError(self.name, None, "fmi2Instantiate failed: "
                              + ("; ".join(self.messages[-5:]) or "no message")) from None
         self._instantiated = True
+        self._bind_hot()
         self._check("fmi2SetupExperiment",
                     self._raw["fmi2SetupExperiment"](self._fmu.component, 0, 0.0, start, 1, stop))
         if self._params:
             self.set_parameters(self._params)
+
+    def _bind_hot(self) -> None:
+        """The calls of every step without fmpy's argtypes: ctypes converts each argument
+        through its argtypes entry (0.5 of a call's 1 us here); these take the component
+        handle, the counts and the times as ctypes values made once (the times per step)."""
+        dll = self._fmu.dll
+
+        def bare(name):
+            fn = dll[name]  # a new function object: fmpy's own keeps its argtypes
+            fn.restype = ctypes.c_int
+            fn.argtypes = None
+            return fn
+
+        self._cp = ctypes.c_void_p(self._fmu.component)
+        self._bare_get = {fam: bare(f"fmi2Get{fam}") for fam in _FAMILIES}
+        self._bare_set = {fam: bare(f"fmi2Set{fam}") for fam in _FAMILIES}
+        self._bare_do_step = bare("fmi2DoStep")
+        self._out_hot = [(fam, pos, vr, val, self._bare_get[fam], ctypes.c_size_t(len(pos)))
+                         for fam, pos, vr, val in self._out_batches]
+        self._set_cache.clear()
 
     def set_parameters(self, values: dict[str, Any]) -> None:
         batches: dict[str, list] = {}
@@ -173,7 +197,9 @@ class FmuSlave(Slave):
             if pos:
                 plan.append((fam, pos, (self._vr_t * len(pos))(*[self._in_vr[indices[n]]
                                                                  for n in pos]),
-                             (self._ctype[fam] * len(pos))(), self._set[fam]))
+                             (self._ctype[fam] * len(pos))(), self._bare_set[fam],
+                             None if len(pos) == len(indices) else _picker(pos),
+                             ctypes.c_size_t(len(pos))))
         return plan
 
     def set_inputs(self, indices: Sequence[int], values: Sequence[Any]) -> None:
@@ -181,37 +207,44 @@ class FmuSlave(Slave):
         plan = self._set_cache.get(key)
         if plan is None:
             plan = self._set_cache[key] = self._plan(indices)
-        c = self._fmu.component
-        for fam, pos, vr, val, setter in plan:
+        c = self._cp
+        for fam, pos, vr, val, setter, pick, count in plan:
             if fam == "Real":
-                if len(plan) == 1 and len(values) == len(pos):
-                    try:  # the common case: one batch of reals in the order given
-                        val[:] = values
-                    except TypeError:
-                        val[:] = [float(values[n]) for n in pos]
-                else:
+                try:  # the common case: reals (or ints), picked in C
+                    val[:] = values if pick is None else pick(values)
+                except (TypeError, ValueError):
                     val[:] = [float(values[n]) for n in pos]
             elif fam == "Integer":
-                val[:] = [int(round(values[n])) for n in pos]
+                try:  # ints as they are; a float (a scenario's 1.0) is rounded below
+                    val[:] = values if pick is None else pick(values)
+                except (TypeError, ValueError):
+                    val[:] = [int(round(values[n])) for n in pos]
             else:
                 val[:] = [_to_c(fam, values[n]) for n in pos]
-            st = setter(c, vr, len(pos), val)
+            st = setter(c, vr, count, val)
             if st > 1:
                 self._check(f"fmi2Set{fam}", st)
 
     def get_all_outputs(self) -> list:
-        c = self._fmu.component
+        c = self._cp
         if self._only_real:  # the common case: one batch, already in output order
-            if not self._out_batches:
+            if not self._out_hot:
                 return []
-            _, pos, vr, val = self._out_batches[0]
-            st = self._get_real(c, vr, len(pos), val)
+            _, pos, vr, val, getter, count = self._out_hot[0]
+            st = getter(c, vr, count, val)
             if st > 1:
                 self._check("fmi2GetReal", st)
             return val[:]
         both: list = []
-        for fam, pos, vr, val in self._out_batches:
-            st = self._get[fam](c, vr, len(pos), val)
+        if self._out_plain:  # reals and integers: values as they are
+            for fam, pos, vr, val, getter, count in self._out_hot:
+                st = getter(c, vr, count, val)
+                if st > 1:
+                    self._check(f"fmi2Get{fam}", st)
+                both += val[:]
+            return both if self._out_pick is None else list(self._out_pick(both))
+        for fam, pos, vr, val, getter, count in self._out_hot:
+            st = getter(c, vr, count, val)
             if st > 1:
                 self._check(f"fmi2Get{fam}", st)
             if fam == "Boolean":
@@ -229,7 +262,7 @@ class FmuSlave(Slave):
     def do_step(self, t: float, dt: float) -> None:
         self._t = t
         errors = self._errors_logged
-        st = self._do_step(self._fmu.component, t, dt, 1)
+        st = self._bare_do_step(self._cp, _c_double(t), _c_double(dt), 1)
         if st > 1:
             if st == 2 and self._errors_logged == errors and self._terminated():
                 last = self._last_successful_time()
@@ -309,3 +342,14 @@ def _to_c(family: str, value: Any) -> Any:
     if family == "Boolean":
         return 1 if value else 0
     return str(value).encode("utf-8")
+
+
+_c_double = ctypes.c_double
+
+
+def _picker(idx: list[int]):
+    """A function of a sequence giving the items at ``idx`` as a sequence, picked in C."""
+    if len(idx) == 1:
+        i = idx[0]
+        return lambda seq: (seq[i],)
+    return operator.itemgetter(*idx)
