@@ -21,7 +21,8 @@ single-rate are printed.
 
 The engine table: our master's in-process, cosim and cosim with the FMUs' direct lane switched
 off (``QUADFDI_FMU_LANE=0``: every FMI call through pythonfmu's layer, as before the lane; see
-docs/fmus.md) alternate twice and the fastest of each is kept; libcosim runs once.
+docs/fmus.md) alternate ``--engine-repeat`` times (default 2) and the fastest of each is kept;
+libcosim runs once.
 
 Default scenario: ssp/scenarios/square_rotor2_loss.json (square course, rotor 2 lost at 3 s,
 20 s at 1 ms). Every engine records every output at every step (our master's Recorder,
@@ -266,6 +267,8 @@ def main(argv=None) -> int:
                     help="also compare whole runs against this commit (e.g. main)")
     ap.add_argument("--repeat", type=int, default=2, help="runs per tree with --baseline (2)")
     ap.add_argument("--skip-libcosim", action="store_true", help="no libcosim run")
+    ap.add_argument("--engine-repeat", type=int, default=2, metavar="N",
+                    help="alternating runs of each of our master's engines, fastest kept (2)")
     ap.add_argument("--step-size", action="append", default=[], metavar="NAME=S",
                     type=step_size_argument, help="also run a multi-rate copy: NAME steps every S "
                     "seconds (repeatable), e.g. trajectory=0.01")
@@ -281,7 +284,8 @@ def main(argv=None) -> int:
         print(f"scenario: {scenario.name} ({sc.description}), {sc.n_steps} steps of "
               f"{sc.step_size * 1e3:g} ms = {sc.end:g} s; every output recorded at every step; "
               f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} before the runs")
-        per = engine_rows(scenario, sc, fmu_dir, system, work / "single", args.skip_libcosim)
+        per = engine_rows(scenario, sc, fmu_dir, system, work / "single", args.skip_libcosim,
+                          args.engine_repeat)
         if args.step_size:
             sizes = dict(args.step_size)
             mr_scenario = multirate_copy(scenario, sc, sizes, work)
@@ -290,7 +294,7 @@ def main(argv=None) -> int:
             print("multi-rate copy: " + ", ".join(f"{n} every {v * 1e3:g} ms"
                                                   for n, v in sizes.items()))
             mr = engine_rows(mr_scenario, sc, fmu_dir, mr_system, work / "multi",
-                             args.skip_libcosim)
+                             args.skip_libcosim, args.engine_repeat)
             print("multi-rate / single-rate wall time per step: " + ", ".join(
                 f"{n} {mr[n] / per[n]:.2f}" for n in per))
         whole = {f"{e} (this tree)": whole_run(None, scenario, e, fmu_dir, work / f"w-{e}")

@@ -15,9 +15,11 @@ For every FMU (default: build/fmus, built when missing or stale) the table gives
   build``: the floor of any pythonfmu FMU of that interface;
 * ``transfer``: FMU - in-process, what running the component as an FMU adds.
 
-Then the per-call and per-value costs of fmi2GetReal / fmi2SetReal through fmpy's raw functions
-and preallocated ctypes arrays (one call with one value, one with all the Real ones), on the
-largest reference FMU and on the detector's FMU (our adapter, while stepping). The plant is fed hover thrust so it stays in the air.
+Then the per-call and per-value costs of fmi2GetReal / fmi2SetReal through the master's calls
+(ctypes, no argtypes, preallocated arrays; one call with one value, one with all the Real ones),
+while stepping, on the largest reference FMU (pythonfmu's own binary: every call through its
+layer) and on the detector's FMU (our native layer: the direct lane, docs/fmus.md). The plant is
+fed hover thrust so it stays in the air.
 """
 from __future__ import annotations
 
@@ -84,23 +86,28 @@ def drive(slave, inputs, n: int) -> float:
 
 
 def call_costs(path: Path, n: int) -> dict:
-    """us per fmi2GetReal / fmi2SetReal call with one value and with all of them."""
+    """us per fmi2GetReal / fmi2SetReal call with one value and with all of them, while
+    stepping (after one step), through the master's own calls (no argtypes)."""
     s = FmuSlave("ref", path)
     try:
         s.setup(0.0, 1.0)
         s.enter_initialization()
         s.exit_initialization()
-        f, c = s._raw, s._fmu.component
+        s.do_step(0.0, DT)
+        c = s._cp
         out = {}
-        for what, vrs, call in (("get", s._out_batches[0][2], f["fmi2GetReal"]),
+        for what, vrs, call in (("get", s._out_batches[0][2], s._bare_get["Real"]),
                                 ("set", (ctypes.c_uint * len(s._in_vr))(*s._in_vr),
-                                 f["fmi2SetReal"])):
+                                 s._bare_set["Real"])):
             for size in (1, len(vrs)):
                 vr = (ctypes.c_uint * size)(*vrs[:size])
                 val = (ctypes.c_double * size)()
+                if what == "set":  # the inputs' present values: the FMU steps on with them
+                    s._bare_get["Real"](c, vr, ctypes.c_size_t(size), val)
+                count = ctypes.c_size_t(size)
                 t0 = time.perf_counter()
                 for _ in range(n):
-                    call(c, vr, size, val)
+                    call(c, vr, count, val)
                 out[(what, size)] = (time.perf_counter() - t0) / n * 1e6
         return out
     finally:
