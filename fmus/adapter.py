@@ -72,6 +72,7 @@ class ComponentSlave(Fmi2Slave):
         self._inst = self._instance_mod.Instance(self._cls)
         self._register()
         self._lane_arrays: tuple = ()
+        self._lane_failed: BaseException | None = None  # a lane step's exception, for do_step
         # the native layer's direct lane takes the new slave from here (fmus/native/
         # quadfdi_fmi2.c, "the direct lane"); in any other host nobody reads it
         sys._quadfdi_fmu_slave = self
@@ -219,9 +220,12 @@ class ComponentSlave(Fmi2Slave):
         return True
 
     def _lane_step(self, current_time: float, step_size: float, dirty: int) -> int:
-        """One fmi2DoStep through the lane: 0 when done; 1, not advanced, for a step the
-        native layer must make through pythonfmu's layer (a refused input or step size: that
-        path logs why and gives the status)."""
+        """One fmi2DoStep through the lane. 0: done, outputs in their arrays. 2: done, but the
+        outputs could not be copied (the layer reads them through pythonfmu's). 1: refused and
+        not advanced (an input or step size the instance does not take, or not stepping): the
+        layer makes the step through pythonfmu's layer, which logs why and gives the status.
+        3: failed while stepping: the layer calls pythonfmu's fmi2DoStep, and ``do_step``
+        reports this exception instead of stepping again."""
         if dirty:
             self._lane_sync()
         inst = self._inst
@@ -229,15 +233,21 @@ class ComponentSlave(Fmi2Slave):
             return 1
         try:
             inst.do_step(current_time, step_size)
-        except Exception:
-            return 1
-        y = inst.component.y
-        arrays = self._lane_arrays
-        rout = arrays[2]
-        for in_y, in_array in self._lane_rout_runs:
-            rout[in_array] = array("d", y[in_y])
-        if self._lane_ipick is not None:
-            arrays[3][:] = array("i", [int(v) for v in self._lane_ipick(y)])
+        except self._errors:
+            return 1   # the instance checked before stepping: nothing advanced
+        except Exception as exc:  # noqa: BLE001 - reported by do_step, see above
+            self._lane_failed = exc
+            return 3
+        try:
+            y = inst.component.y
+            arrays = self._lane_arrays
+            rout = arrays[2]
+            for in_y, in_array in self._lane_rout_runs:
+                rout[in_array] = array("d", y[in_y])
+            if self._lane_ipick is not None:
+                arrays[3][:] = array("i", [int(v) for v in self._lane_ipick(y)])
+        except Exception:  # noqa: BLE001 - a value the arrays cannot hold: read it the long way
+            return 2
         return 0
 
     def _input_getter(self, i: int):
@@ -291,6 +301,9 @@ class ComponentSlave(Fmi2Slave):
 
     @guarded
     def do_step(self, current_time: float, step_size: float) -> bool:
+        failed, self._lane_failed = self._lane_failed, None
+        if failed is not None:  # the lane's step failed part-way: report it, do not step again
+            raise failed
         try:
             self._inst.do_step(current_time, step_size)
         except self._errors as exc:

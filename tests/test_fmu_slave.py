@@ -181,3 +181,53 @@ def test_a_state_that_is_not_json_is_reported_when_set():
     state = DecaySlave._fmu_state_from_bytes(b"\xff garbage")
     with pytest.raises(StateError, match="serialized state is not valid JSON"):
         s._set_fmu_state(state)
+
+
+class Brittle(Decay):
+    """Decay whose third step fails after advancing, and whose step count is a NaN after the
+    second (a value no C int holds)."""
+
+    def step(self, t, dt):
+        super().step(t, dt)
+        if self.n == 3:
+            raise RuntimeError("broken model")
+
+    def update_outputs(self):
+        self.y = [self.x, math.nan if self.n == 2 else self.n]
+
+
+class BrittleSlave(DecaySlave):
+    def _component_class(self):
+        return Brittle
+
+
+def test_the_lane_steps_refuses_and_never_steps_twice():
+    """The native layer's direct lane, called as the layer calls it: a step done (0), refused
+    without advancing (1), done with outputs the arrays cannot hold (2: read the long way), and
+    one that fails part-way (3: the layer then calls fmi2DoStep, which reports it and does not
+    step again)."""
+    s = BrittleSlave(instance_name="brittle", resources=".")
+    s.enter_initialization_mode()
+    s.exit_initialization_mode()
+    opened = s._lane_open()
+    vr = {v.name: ref for ref, v in s.vars.items()}
+    assert opened[0] == len(s.vars)
+    assert opened[2] == (vr["u"],) and opened[4] == () and opened[6] == (vr["x"],) \
+        and opened[8] == (vr["steps"],)
+    rin, _, rout, iout = s._lane_arrays
+    rin[0] = 1.0
+    assert s._lane_step(0.0, 0.1, 1) == 0
+    c = s._inst.component
+    assert c.n == 1 and s._inst.u == [1.0] and list(rout) == [c.x] and list(iout) == [1]
+    rin[0] = 50.0  # outside [-5, 5]: refused, not advanced
+    assert s._lane_step(0.1, 0.1, 1) == 1 and c.n == 1
+    rin[0] = 1.0
+    assert s._lane_step(0.1, 0.1, 1) == 2 and c.n == 2  # the NaN step count
+    with pytest.raises(ValueError):  # read the long way, the value is reported
+        s.get_integer([vr["steps"]])
+    assert s._lane_step(0.2, 0.1, 0) == 3 and c.n == 3
+    with pytest.raises(RuntimeError, match="broken model"):
+        s.do_step(0.2, 0.1)
+    assert c.n == 3  # reported, not stepped again
+    assert any("broken model" in m.msg for m in s.log_queue if m.status == Fmi2Status.fatal)
+    assert s._lane_pull() is True and list(rin) == [1.0]

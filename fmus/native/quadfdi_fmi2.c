@@ -716,7 +716,9 @@ static void lane_after(Lane *l)
     }
 }
 
-/* One step through the lane: 0 done, else not done (the caller goes through pythonfmu). */
+/* One step through the lane: 0 done, else the caller goes through pythonfmu's layer (see
+   ComponentSlave._lane_step: 0 done, 2 done with the outputs left to pythonfmu's layer, 1
+   refused, 3 failed part-way, which pythonfmu's fmi2DoStep then reports). */
 static int lane_step(Lane *l, double t, double dt)
 {
     int gil = P.GILState_Ensure();
@@ -733,7 +735,7 @@ static int lane_step(Lane *l, double t, double dt)
     P.GILState_Release(gil);
     l->dirty = 0;
     l->fresh = rc == 0;
-    return rc == 0 ? 0 : 1;
+    return rc == 0 || rc == 2 ? 0 : 1;
 }
 
 /* Are all of vr[] of this kind (and the outputs current, for an output kind)? */
