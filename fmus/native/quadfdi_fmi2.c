@@ -691,16 +691,20 @@ static int lane_call(void *method)
     return truth;
 }
 
+/* lane_close from outside Python: takes the GIL for it. */
+static void lane_shut(Lane *l)
+{
+    int gil = P.GILState_Ensure();
+    lane_close(l);
+    P.GILState_Release(gil);
+}
+
 /* Before a call to pythonfmu's layer: the slave reads the inputs written here. */
 static void lane_flush(Lane *l)
 {
     if (l->open && l->dirty) {
         l->dirty = 0;
-        if (!lane_call(l->sync)) {
-            int gil = P.GILState_Ensure();
-            lane_close(l);
-            P.GILState_Release(gil);
-        }
+        if (!lane_call(l->sync)) lane_shut(l);
     }
 }
 
@@ -709,11 +713,7 @@ static void lane_after(Lane *l)
 {
     if (!l->open) return;
     l->fresh = 0;
-    if (!lane_call(l->pull)) {
-        int gil = P.GILState_Ensure();
-        lane_close(l);
-        P.GILState_Release(gil);
-    }
+    if (!lane_call(l->pull)) lane_shut(l);
 }
 
 /* One step through the lane: 0 done, else the caller goes through pythonfmu's layer (see
@@ -890,11 +890,7 @@ EXPORT fmi2Status fmi2Terminate(fmi2Component component)
     Instance *c = C;
     if (!c) return fmi2Error;
     lane_flush(&c->lane);
-    if (c->lane.open) {
-        int gil = P.GILState_Ensure();
-        lane_close(&c->lane);
-        P.GILState_Release(gil);
-    }
+    if (c->lane.open) lane_shut(&c->lane);
     CALL(F.Terminate(INNER));
 }
 
