@@ -92,7 +92,6 @@ class FmuSlave(Slave):
         self._out_pick = (None if self._out_perm == sorted(self._out_perm)
                           else _picker(self._out_perm))
         self._out_plain = all(b[0] in ("Real", "Integer") for b in self._out_batches)
-        self._only_real = [b[0] for b in self._out_batches] in ([], ["Real"])
         self._set_cache: dict[tuple, list] = {}
         extract(str(self.path), unzipdir=self._unzip)
 
@@ -227,16 +226,8 @@ class FmuSlave(Slave):
 
     def get_all_outputs(self) -> list:
         c = self._cp
-        if self._only_real:  # the common case: one batch, already in output order
-            if not self._out_hot:
-                return []
-            _, pos, vr, val, getter, count = self._out_hot[0]
-            st = getter(c, vr, count, val)
-            if st > 1:
-                self._check("fmi2GetReal", st)
-            return val[:]
         both: list = []
-        if self._out_plain:  # reals and integers: values as they are
+        if self._out_plain:  # the common case, reals and integers: values as they are
             for fam, pos, vr, val, getter, count in self._out_hot:
                 st = getter(c, vr, count, val)
                 if st > 1:
