@@ -76,7 +76,12 @@ def timed(mod, name, key):
         finally:
             acc[key] += time.perf_counter() - t
     setattr(mod, name, g)
-timed(R, "prepare_fmus", "prepare"); timed(R, "write_csv", "csv"); timed(P, "write_plots", "plots")
+timed(R, "prepare_fmus", "prepare"); timed(P, "write_plots", "plots")
+if hasattr(R, "write_csv"):  # a tree that writes results.csv after the run
+    timed(R, "write_csv", "csv")
+else:  # results.csv written while the run steps: "csv" is the wait for its last rows
+    import quadfdi.orchestrator.observers.recorder as REC
+    timed(REC.CsvStream, "close", "csv")
 try:  # a tree whose plots are drawn by a helper process: "plots" is the wait for it
     import quadfdi.orchestrator.plot_process as PP
     timed(PP.PlotProcess, "result", "plots")

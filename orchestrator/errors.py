@@ -5,14 +5,17 @@ code 2 (bad input) unless the command documents another code.
 """
 from __future__ import annotations
 
-from typing import Any
+import contextlib
+from pathlib import Path
+from typing import Any, Iterator
 
 from ..components.errors import (InputError, LifecycleError, ParameterError, QuadfdiError,
                                  StateError, StepError, one_line)
 
 __all__ = ["QuadfdiError", "ParameterError", "InputError", "StepError", "StateError",
            "LifecycleError", "InputFileError", "SlaveError", "TerminationRequested",
-           "NotAvailableError", "OutputFolderError", "FolderInUseError"]
+           "NotAvailableError", "OutputFolderError", "FolderInUseError", "folder_errors",
+           "os_error_text"]
 
 
 class InputFileError(QuadfdiError, ValueError):
@@ -106,3 +109,18 @@ class FolderInUseError(OutputFolderError):
 
     def __reduce__(self):
         return type(self), (self.folder, self.reason, self.holder)
+
+
+def os_error_text(e: OSError) -> str:
+    """``[Errno 28] No space left on device: 'path'`` (the path when the error names one)."""
+    text = f"[Errno {e.errno}] {e.strerror or e}" if e.errno is not None else str(e)
+    return text + (f": {str(e.filename)!r}" if e.filename is not None else "")
+
+
+@contextlib.contextmanager
+def folder_errors(folder: Path, doing: str) -> Iterator[None]:
+    """An OSError inside becomes an :class:`OutputFolderError`: ``folder: doing: [Errno ...]``."""
+    try:
+        yield
+    except OSError as e:
+        raise OutputFolderError(folder, f"{doing}: {os_error_text(e)}", e.errno) from None

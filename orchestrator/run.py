@@ -5,8 +5,9 @@ Call order of a run (:func:`run_scenario`)::
     load_scenario(path)                   scenario + system (SSD, parameter sets), all checked
     prepare_fmus(...)                     cosim: build the project's FMUs that are missing/stale
     build_master(scenario, engine)        one slave per SSD element, wired by the SSD
-    master.run(n_steps, events, observers)  Summary, Recorder, VehicleLost, Progress observe
-    write_csv / write_summary / write_plots into ``out``   (also after a failed or lost run)
+    master.run(n_steps, events, observers)  Summary, Recorder, CsvStream, VehicleLost, Progress
+                                          observe (CsvStream writes results.csv as it goes)
+    write_summary / write_plots into ``out``   (also after a failed or lost run)
 
 ``engine="inprocess"`` runs every project component as a component object in this process
 (:class:`.slaves.InProcessSlave`; the component is the registry entry of the source's stem,
@@ -27,14 +28,16 @@ outputs recorded, summarized and plotted. Nothing here prints: ``quadfdi run``
 """
 from __future__ import annotations
 
+import contextlib
 import sys
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
-from .errors import InputFileError, NotAvailableError, QuadfdiError
+from .errors import (InputFileError, NotAvailableError, OutputFolderError, QuadfdiError,
+                     folder_errors)
 from .master import GAUSS_SEIDEL, JACOBI, Master, RunResult
-from .observers import (Progress, Recorder, SignalSummary, Summary, VehicleLost,
-                        fault_intervals, fault_of, gust_intervals, write_csv, write_summary)
+from .observers import (CsvStream, Progress, Recorder, SignalSummary, Summary, VehicleLost,
+                        fault_intervals, fault_of, gust_intervals, write_summary)
 from .paths import SCENARIO_DIR, resolve, shipped
 from .scenario import Scenario, check_record, check_system, connector_problems, load_scenario
 from .text import fmt
@@ -148,10 +151,14 @@ def run_scenario(path: str | Path, engine: str = "inprocess", out: str | Path | 
     summary = Summary(fault_of(scenario.events), final) if quadrotor else None
     signals = SignalSummary(record) if not quadrotor or record is not None else None
     observers: list = [o for o in (summary, signals) if o is not None]
-    recorder = None
+    recorder = stream = None
     if out is not None:  # without files to write, keep no recording
+        out = Path(out)
+        with folder_errors(out, "cannot create the output folder"):
+            out.mkdir(parents=True, exist_ok=True)
         recorder = Recorder(record, output_interval=output_interval)
-        observers.append(recorder)
+        stream = CsvStream(recorder, out / "results.csv")  # written while the master steps
+        observers += [recorder, stream]
     if "plant" in names:
         observers.append(VehicleLost())
     if not quiet and sys.stderr.isatty():
@@ -166,14 +173,17 @@ def run_scenario(path: str | Path, engine: str = "inprocess", out: str | Path | 
     try:
         result: RunResult = master.run(scenario.n_steps, scenario.events, observers)
         return _finish(path, out, plots, scenario, result, master, engine, method, summary,
-                       signals, recorder, quadrotor, waypoints, helper)
+                       signals, recorder, stream, quadrotor, waypoints, helper)
     finally:
+        if stream is not None:
+            with contextlib.suppress(OutputFolderError):  # an error on the way out is raised
+                stream.close()
         if helper is not None:
             helper.close()
 
 
 def _finish(path, out, plots, scenario, result, master, engine, method, summary, signals,
-            recorder, quadrotor, waypoints, helper) -> dict:
+            recorder, stream, quadrotor, waypoints, helper) -> dict:
     """The report of a finished run and, with ``out``, its files."""
     report = dict(summary.result) if summary is not None else dict(signals.result)
     if summary is not None and signals is not None:
@@ -187,8 +197,6 @@ def _finish(path, out, plots, scenario, result, master, engine, method, summary,
     report["method"] = method
     report["step_size"] = scenario.step_size
     if out is not None:
-        out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
         files = ["results.csv", "summary.json"]
         title = scenario.description or Path(path).stem
         job = {}
@@ -203,7 +211,7 @@ def _finish(path, out, plots, scenario, result, master, engine, method, summary,
             from .plots import columns_used
 
             sent = helper.submit("write_plots", recorder, out, columns=columns_used(), **job)
-        write_csv(recorder, out / "results.csv")  # while the helper draws
+        stream.close()  # its last rows, while the helper draws
         if plots:
             from .plots import write_plots, write_signal_plots
 

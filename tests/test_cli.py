@@ -98,6 +98,25 @@ def test_usage_errors_exit_2(tmp_path, capsys):
     assert main(["run", str(_hover(tmp_path)), "--output-interval", "0"]) == 2
 
 
+def test_an_output_folder_that_cannot_be_used_exits_2(tmp_path, capsys):
+    """--out naming a file, and a folder where results.csv cannot be created: one line with
+    the folder and the OS error, exit 2, before the run steps."""
+    blocker = tmp_path / "taken"
+    blocker.write_text("a file")
+    assert main(["run", str(_hover(tmp_path)), "--out", str(blocker), "--engine", "inprocess",
+                 "--quiet", "--no-plots"]) == 2
+    err = capsys.readouterr().err
+    assert f"{blocker}: cannot create the output folder: [Errno 17]" in err
+    assert "Traceback" not in err
+    out = tmp_path / "out"
+    (out / "results.csv").mkdir(parents=True)  # a folder where the file should go
+    assert main(["run", str(_hover(tmp_path)), "--out", str(out), "--engine", "inprocess",
+                 "--quiet", "--no-plots"]) == 2
+    err = capsys.readouterr().err
+    assert f"{out}: cannot write results.csv: " in err and "Traceback" not in err
+    assert not (out / "summary.json").exists()
+
+
 def test_check_accepts_good_and_refuses_bad(tmp_path, capsys):
     assert main(["check", str(_hover(tmp_path))]) == 0
     assert "ok (200 steps" in capsys.readouterr().out

@@ -143,6 +143,78 @@ def test_csv_values_read_back_bit_for_bit(tmp_path):
     assert math.copysign(1.0, rec.column("a.x")[1]) == -1.0
 
 
+def _fed(observers, info, rows):
+    """``rows`` (lists of per-slave outputs) through ``observers`` as a master would."""
+    for ob in observers:
+        ob.start(info)
+    for k, outs in enumerate(rows):
+        for ob in observers:
+            ob.observe(k, k * info.step_size, outs)
+    for ob in observers:
+        ob.finish(RunResult("completed", len(rows) - 1, (len(rows) - 1) * info.step_size))
+
+
+@pytest.mark.parametrize("chunk, interval", [(1, 1), (7, 1), (7, 3), (1000, 2)])
+def test_csv_stream_writes_the_bytes_of_write_csv(tmp_path, chunk, interval):
+    """results.csv written in chunks while the run goes is write_csv's file after it: reals,
+    integers, booleans and a quoted String block, a run that ends between recorded steps
+    (interval 3 over 50 steps), chunks of one row and a chunk larger than the run."""
+    from quadfdi.orchestrator.observers import CsvStream
+
+    info = RunInfo(("a", "b"), (("x", "n"), ("on", "s")), (("Real", "Integer"),
+                                                            ("Boolean", "String")),
+                   0.001, 0.25, 49)
+    rows = [[[math.sin(k) * 10 ** (k % 9 - 4), -k], [k % 3 == 0, f'r "{k}", ok']]
+            for k in range(50)]
+    rec = Recorder(output_interval=interval)
+    stream = CsvStream(rec, tmp_path / "stream.csv", chunk_rows=chunk)
+    _fed([rec, stream], info, rows)
+    stream.close()
+    stream.close()  # again: nothing
+    whole = write_csv(rec, tmp_path / "whole.csv").read_bytes()
+    assert (tmp_path / "stream.csv").read_bytes() == whole
+    assert whole.count(b"\n") == 1 + len(rec) and len(rec) == -(-49 // interval) + 1
+
+
+def test_csv_stream_needs_its_recorder_first(tmp_path):
+    from quadfdi.orchestrator.observers import CsvStream
+
+    rec = Recorder()
+    stream = CsvStream(rec, tmp_path / "r.csv")
+    with pytest.raises(RuntimeError, match="Recorder must be started before it"):
+        stream.start(INFO)
+    with pytest.raises(ValueError, match="chunk_rows = 0 is not allowed"):
+        CsvStream(rec, tmp_path / "r.csv", chunk_rows=0)
+
+
+def test_csv_stream_says_which_folder_it_cannot_write(tmp_path, monkeypatch):
+    """A folder that cannot be written is refused at the start; a chunk that fails (a full
+    disk) is reported by close, with the folder, the file and the OS error."""
+    import errno
+
+    from quadfdi.orchestrator.errors import OutputFolderError
+    from quadfdi.orchestrator.observers import CsvStream
+    from quadfdi.orchestrator.observers import recorder as recorder_module
+
+    rec = Recorder()
+    stream = CsvStream(rec, tmp_path / "missing" / "r.csv")
+    rec.start(INFO)
+    with pytest.raises(OutputFolderError, match=r"missing: cannot write results.csv: "):
+        stream.start(INFO)
+
+    def full(*args):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(recorder_module, "write_rows", full)
+    stream = CsvStream(rec, tmp_path / "r.csv", chunk_rows=10)
+    rows = [_outputs(k) for k in range(40)]
+    _fed([rec, stream], INFO, rows)
+    with pytest.raises(OutputFolderError, match=r"cannot write results.csv: \[Errno 28\] No "
+                       "space left on device") as got:
+        stream.close()
+    assert got.value.errno == errno.ENOSPC
+
+
 def test_recorder_names_an_output_that_is_no_number():
     rec = Recorder()
     rec.start(INFO)

@@ -24,9 +24,8 @@ import socket
 import sys
 import time
 from pathlib import Path
-from typing import Iterator
 
-from ..errors import FolderInUseError, OutputFolderError
+from ..errors import FolderInUseError, OutputFolderError, folder_errors, os_error_text
 from .report import REPORT_FILES, REPORT_GLOBS
 
 __all__ = ["CampaignFolder", "folder_errors", "os_error_text", "LOCK_FILE", "INFO_FILE",
@@ -37,21 +36,6 @@ INFO_FILE = "campaign.json"
 PROGRESS_FILE = "progress.jsonl"
 TABLE_FILES = ("results.csv", "results.parquet")
 _FOLDERS = ("cases", "running")  # hold only the campaign's own files (.json, markers)
-
-
-def os_error_text(e: OSError) -> str:
-    """``[Errno 28] No space left on device: 'path'`` (the path when the error names one)."""
-    text = f"[Errno {e.errno}] {e.strerror or e}" if e.errno is not None else str(e)
-    return text + (f": {str(e.filename)!r}" if e.filename is not None else "")
-
-
-@contextlib.contextmanager
-def folder_errors(folder: Path, doing: str) -> Iterator[None]:
-    """An OSError inside becomes an :class:`OutputFolderError`: ``folder: doing: [Errno ...]``."""
-    try:
-        yield
-    except OSError as e:
-        raise OutputFolderError(folder, f"{doing}: {os_error_text(e)}", e.errno) from None
 
 
 class CampaignFolder:

@@ -1,12 +1,14 @@
-"""The recorder: outputs kept every N steps in preallocated arrays, and their CSV file."""
+"""The recorder: outputs kept every N steps in preallocated arrays, and their CSV file (written
+after the run, or while it steps by :class:`CsvStream`)."""
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Iterable, Iterator, Sequence
 
+from ..errors import folder_errors
 from ..master import Observer, RunInfo, RunResult
 
-__all__ = ["Recorder", "write_csv"]
+__all__ = ["Recorder", "CsvStream", "write_csv", "csv_header", "write_rows", "CHUNK_ROWS"]
 
 
 class Recorder(Observer):
@@ -113,9 +115,13 @@ class Recorder(Observer):
     @property
     def times(self) -> list[float]:
         """Recorded times, s (start + k dt, rounded to 1e-9 s)."""
+        return self.times_of(0, self._n)
+
+    def times_of(self, start: int, stop: int) -> list[float]:
+        """The times of recorded rows ``start`` to ``stop`` (excluded), s."""
         t0, dt = self.info.start_time, self.info.step_size
         # k dt carries binary round-off (3.0220000000000002); 1e-9 s is far below any step
-        return [round(t0 + k * dt, 9) for k in self._ks[:self._n].tolist()]
+        return [round(t0 + k * dt, 9) for k in self._ks[start:stop].tolist()]
 
     def array(self, name: str):
         """The recorded values of ``slave.output`` as a numpy array (a view: do not change it;
@@ -134,12 +140,13 @@ class Recorder(Observer):
             return None
         return _typed(a, self.types[self.names.index(name)])
 
-    def columns(self) -> Iterator:
-        """Each recorded column as a numpy array (see :meth:`array`), in ``names`` order."""
-        n = self._n
+    def columns(self, start: int = 0, stop: int | None = None) -> Iterator:
+        """Each recorded column as a numpy array (see :meth:`array`), in ``names`` order; rows
+        ``start`` to ``stop`` (excluded; default all)."""
+        stop = self._n if stop is None else stop
         for block in self._blocks:
             for j in range(block.shape[1]):
-                yield block[:n, j]
+                yield block[start:stop, j]
 
     def rows(self) -> Iterable[list]:
         """Each recorded row: time, then the values in ``names`` order (as :meth:`column`)."""
@@ -167,24 +174,116 @@ def write_csv(recorder: Recorder, path: str | Path) -> Path:
 
     The values are formatted by pyarrow's CSV writer, column by column outside the interpreter
     lock: four times as fast as Python's ``repr`` per value, and every value round-trips bit for
-    bit (``float(text)`` is the recorded double)."""
+    bit (``float(text)`` is the recorded double). :class:`CsvStream` writes the same bytes while
+    the run steps."""
+    import pyarrow as pa
+
+    path = Path(path)
+    with pa.OSFile(str(path), "wb") as sink:
+        sink.write(csv_header(recorder))
+        write_rows(recorder, sink, 0, len(recorder))
+    return path
+
+
+def csv_header(recorder: Recorder) -> bytes:
+    """The first line of :func:`write_csv`'s file: ``time`` and the recorded names."""
+    return (",".join(["time", *(_quoted(name) if "," in name or '"' in name else name
+                                for name in recorder.names)]) + "\n").encode("utf-8")
+
+
+def write_rows(recorder: Recorder, sink, start: int, stop: int) -> None:
+    """Append recorded rows ``start`` to ``stop`` (excluded) to ``sink`` (a pyarrow output
+    stream) as lines of :func:`write_csv`'s file. The formatting and the writing run outside
+    the interpreter lock; only the columns' conversion to pyarrow arrays holds it."""
     import pyarrow as pa
     import pyarrow.csv as pacsv
 
-    path = Path(path)
-    n = len(recorder)
-    columns = [pa.array(recorder.times, type=pa.float64())]
+    if stop <= start:
+        return
+    columns = [pa.array(recorder.times_of(start, stop), type=pa.float64())]
     columns += [_arrow_column(values, kind)
-                for values, kind in zip(recorder.columns(), recorder.types)]
+                for values, kind in zip(recorder.columns(start, stop), recorder.types)]
     names = [f"c{i}" for i in range(len(columns))]
-    header = ",".join(["time", *(_quoted(name) if "," in name or '"' in name else name
-                                 for name in recorder.names)]) + "\n"
-    with path.open("wb") as f:
-        f.write(header.encode("utf-8"))
-        if n:
-            pacsv.write_csv(pa.Table.from_arrays(columns, names=names), f,
-                            pacsv.WriteOptions(include_header=False, quoting_style="needed"))
-    return path
+    pacsv.write_csv(pa.Table.from_arrays(columns, names=names), sink,
+                    pacsv.WriteOptions(include_header=False, quoting_style="needed"))
+
+
+#: recorded rows per chunk of :class:`CsvStream` (2 s of a flight at 1 ms)
+CHUNK_ROWS = 2000
+
+
+class CsvStream(Observer):
+    """``results.csv`` written while the run steps, by one thread beside the master.
+
+    An observer placed after its :class:`Recorder` (it reads the rows the recorder has stored).
+    ``start`` creates the file and writes the header; every ``chunk_rows`` recorded rows are
+    handed to a writer thread, which appends them (:func:`write_rows`: pyarrow formats and
+    writes outside the interpreter lock, so on a second core the file is written while the
+    master steps); ``finish`` hands over the rest and :meth:`close` waits for the thread and
+    closes the file. The file is the bytes :func:`write_csv` writes after the run. A filesystem
+    error (the folder cannot be written, the disk is full) is an :class:`OutputFolderError`,
+    raised by ``start`` if the file cannot be created and by :meth:`close` if a write failed
+    (the run is not stopped by it)."""
+
+    def __init__(self, recorder: Recorder, path: str | Path, chunk_rows: int = CHUNK_ROWS):
+        if not isinstance(chunk_rows, int) or chunk_rows < 1:
+            raise ValueError(f"chunk_rows = {chunk_rows!r} is not allowed: an integer >= 1")
+        self.recorder, self.path, self.chunk_rows = recorder, Path(path), chunk_rows
+        self._sink = None
+        self._pool = None
+        self._jobs: list = []
+        self._sent = self._next = 0
+
+    def start(self, info: RunInfo) -> None:
+        import pyarrow as pa
+        from concurrent.futures import ThreadPoolExecutor
+
+        if getattr(self.recorder, "info", None) is not info:
+            raise RuntimeError("CsvStream: its Recorder must be started before it (place the "
+                               "stream after the recorder among the observers)")
+        self.close()  # a second run on the same stream starts a new file
+        with folder_errors(self.path.parent, "cannot write results.csv"):
+            self._sink = pa.OSFile(str(self.path), "wb")
+            self._sink.write(csv_header(self.recorder))
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="results.csv")
+        self._sent, self._next = 0, self.chunk_rows
+
+    def observe(self, k: int, t: float, outputs: Sequence[list]) -> None:
+        if self.recorder._n >= self._next:
+            self._send()
+        return None
+
+    def _send(self) -> None:
+        n = len(self.recorder)
+        if n > self._sent and self._pool is not None:
+            self._jobs.append(self._pool.submit(write_rows, self.recorder, self._sink,
+                                                self._sent, n))
+        self._sent, self._next = n, n + self.chunk_rows
+
+    def finish(self, result: RunResult) -> None:
+        self._send()  # the recorder has stored its last row (it finishes first)
+
+    def close(self) -> None:
+        """Wait for the writer, close the file; raise :class:`OutputFolderError` if a write
+        failed. Again: nothing."""
+        if self._pool is None:
+            return
+        error = None
+        try:
+            for job in self._jobs:
+                try:
+                    job.result()
+                except OSError as e:  # the rows after a failed chunk are not meaningful
+                    error = error or e
+            self._sink.close()
+        except OSError as e:
+            error = error or e
+        finally:
+            self._pool.shutdown()
+            self._pool, self._jobs = None, []
+        if error is not None:
+            with folder_errors(self.path.parent, "cannot write results.csv"):
+                raise error
 
 
 def _arrow_column(values, kind: str):
