@@ -205,7 +205,7 @@ def test_csv_stream_says_which_folder_it_cannot_write(tmp_path, monkeypatch):
     def full(*args):
         raise OSError(errno.ENOSPC, "No space left on device")
 
-    monkeypatch.setattr(recorder_module, "write_rows", full)
+    monkeypatch.setattr(recorder_module, "write_table", full)
     stream = CsvStream(rec, tmp_path / "r.csv", chunk_rows=10)
     rows = [_outputs(k) for k in range(40)]
     _fed([rec, stream], INFO, rows)

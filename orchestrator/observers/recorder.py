@@ -8,7 +8,8 @@ from typing import Iterable, Iterator, Sequence
 from ..errors import folder_errors
 from ..master import Observer, RunInfo, RunResult
 
-__all__ = ["Recorder", "CsvStream", "write_csv", "csv_header", "write_rows", "CHUNK_ROWS"]
+__all__ = ["Recorder", "CsvStream", "write_csv", "csv_header", "write_rows", "arrow_rows",
+           "write_table", "CHUNK_ROWS"]
 
 
 class Recorder(Observer):
@@ -193,19 +194,37 @@ def csv_header(recorder: Recorder) -> bytes:
 
 def write_rows(recorder: Recorder, sink, start: int, stop: int) -> None:
     """Append recorded rows ``start`` to ``stop`` (excluded) to ``sink`` (a pyarrow output
-    stream) as lines of :func:`write_csv`'s file. The formatting and the writing run outside
-    the interpreter lock; only the columns' conversion to pyarrow arrays holds it."""
+    stream) as lines of :func:`write_csv`'s file."""
+    write_table(arrow_rows(recorder, start, stop), sink)
+
+
+def arrow_rows(recorder: Recorder, start: int, stop: int):
+    """Recorded rows ``start`` to ``stop`` (excluded) as a pyarrow table: the time, then the
+    columns in ``names`` order (see :func:`_arrow_column`). About 2 us per row of 110 outputs,
+    holding the interpreter lock (a float block is transposed once, its rows taken as they
+    are)."""
+    import numpy as np
     import pyarrow as pa
+
+    columns = [pa.array(recorder.times_of(start, stop), type=pa.float64())]
+    kinds = iter(recorder.types)
+    for block in recorder._blocks:
+        part = block[start:stop]
+        if part.dtype == object:
+            columns += [_arrow_column(part[:, j], next(kinds)) for j in range(part.shape[1])]
+        else:
+            columns += [_arrow_column(row, next(kinds)) for row in np.ascontiguousarray(part.T)]
+    return pa.Table.from_arrays(columns, names=[f"c{i}" for i in range(len(columns))])
+
+
+def write_table(table, sink) -> None:
+    """Append :func:`arrow_rows`' ``table`` to ``sink`` as CSV lines (no header); pyarrow
+    formats and writes outside the interpreter lock."""
     import pyarrow.csv as pacsv
 
-    if stop <= start:
-        return
-    columns = [pa.array(recorder.times_of(start, stop), type=pa.float64())]
-    columns += [_arrow_column(values, kind)
-                for values, kind in zip(recorder.columns(start, stop), recorder.types)]
-    names = [f"c{i}" for i in range(len(columns))]
-    pacsv.write_csv(pa.Table.from_arrays(columns, names=names), sink,
-                    pacsv.WriteOptions(include_header=False, quoting_style="needed"))
+    if table.num_rows:
+        pacsv.write_csv(table, sink, pacsv.WriteOptions(include_header=False,
+                                                        quoting_style="needed"))
 
 
 #: recorded rows per chunk of :class:`CsvStream` (2 s of a flight at 1 ms)
@@ -216,11 +235,13 @@ class CsvStream(Observer):
     """``results.csv`` written while the run steps, by one thread beside the master.
 
     An observer placed after its :class:`Recorder` (it reads the rows the recorder has stored).
-    ``start`` creates the file and writes the header; every ``chunk_rows`` recorded rows are
-    handed to a writer thread, which appends them (:func:`write_rows`: pyarrow formats and
-    writes outside the interpreter lock, so on a second core the file is written while the
-    master steps); ``finish`` hands over the rest and :meth:`close` waits for the thread and
-    closes the file. The file is the bytes :func:`write_csv` writes after the run. A filesystem
+    ``start`` creates the file and writes the header; every ``chunk_rows`` recorded rows become
+    a pyarrow table in the master's thread (:func:`arrow_rows`, 3-5 ms for 2000 rows) and go to
+    a writer thread, which formats and appends them outside the interpreter lock
+    (:func:`write_table`, 70-80 ms), so on a second core the file is written while the master
+    steps; ``finish`` hands over the rest and :meth:`close` waits for the thread and closes the
+    file. (Converting in the writer thread too made the master wait for the lock at every
+    column: 2-3 % of a run's stepping.) The file is the bytes :func:`write_csv` writes after the run. A filesystem
     error (the folder cannot be written, the disk is full) is an :class:`OutputFolderError`,
     raised by ``start`` if the file cannot be created and by :meth:`close` if a write failed
     (the run is not stopped by it)."""
@@ -256,8 +277,8 @@ class CsvStream(Observer):
     def _send(self) -> None:
         n = len(self.recorder)
         if n > self._sent and self._pool is not None:
-            self._jobs.append(self._pool.submit(write_rows, self.recorder, self._sink,
-                                                self._sent, n))
+            table = arrow_rows(self.recorder, self._sent, n)
+            self._jobs.append(self._pool.submit(write_table, table, self._sink))
         self._sent, self._next = n, n + self.chunk_rows
 
     def finish(self, result: RunResult) -> None:
