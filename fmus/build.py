@@ -42,7 +42,7 @@ import uuid
 import zipfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Iterable, Iterator, Sequence
 
 from ..components import component_class, component_names
 from ..components.errors import QuadfdiError
@@ -106,7 +106,7 @@ def _parsed_imports(text: str, where: str) -> tuple[frozenset, frozenset]:
     """:func:`_imports` of one text, parsed once per process: a staleness check reads the same
     component modules for each of the six FMUs."""
     absolute, relative = set(), set()
-    for node in ast.walk(ast.parse(text, where)):
+    for node in _statements(ast.parse(text, where).body):
         if isinstance(node, ast.Import):
             absolute.update(a.name.split(".")[0] for a in node.names)
         elif isinstance(node, ast.ImportFrom):
@@ -117,6 +117,23 @@ def _parsed_imports(text: str, where: str) -> tuple[frozenset, frozenset]:
             else:
                 relative.update(a.name for a in node.names)
     return frozenset(absolute), frozenset(relative)
+
+
+def _statements(body: list) -> Iterator[ast.stmt]:
+    """Every statement in ``body`` and in the bodies nested in it (functions, classes, if, try,
+    with, loops, match cases): an import is a statement, so the expressions, four fifths of
+    the nodes ``ast.walk`` visits, need no visit."""
+    todo = list(body)
+    while todo:
+        node = todo.pop()
+        yield node
+        for field in node._fields:
+            value = getattr(node, field, None)
+            if isinstance(value, list) and value and isinstance(value[0], _BLOCKS):
+                todo.extend(value)
+
+
+_BLOCKS = (ast.stmt, ast.excepthandler, ast.match_case)
 
 
 @functools.lru_cache(maxsize=1)

@@ -327,3 +327,20 @@ def test_many_instances_and_failures_leave_the_process_sound(unzipped):
                            json.dumps(inputs)], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert json.loads(proc.stdout) == fmu_cases.reference("plant", {}, inputs, 50)
+
+
+def test_the_staleness_check_finds_imports_in_every_nested_body():
+    """What an FMU imports is read off its modules' statements, nested ones too (a lazy import
+    in a method, a handler, a loop's else, a match case, an except* group)."""
+    from quadfdi.fmus.build import _parsed_imports
+
+    text = "\n".join([
+        "import a.sub", "def f():", "    try:", "        import b", "    except ImportError:",
+        "        import c", "    else:", "        from . import d", "    finally:",
+        "        from .e import x", "    with open(x) as f:", "        import g",
+        "    for i in y:", "        pass", "    else:", "        import h",
+        "    class K:", "        def m(self):", "            import k", "    match v:",
+        "        case 1:", "            import m", "try:", "    pass", "except* ValueError:",
+        "    from n.o import p", "q = lambda: __import__('r')", "'''import s'''"])
+    assert _parsed_imports.__wrapped__(text, "t") == (
+        frozenset("a b c g h k m n".split()), frozenset("d e".split()))
