@@ -10,7 +10,9 @@ SCENARIO ?= ssp/scenarios/square_rotor2_loss.json
 
 .PHONY: run test venv clean fmus ssp
 
-$(STAMP): pyproject.toml
+# the installation also compiles the components' C twins (components/_native.c): a changed
+# source installs again
+$(STAMP): pyproject.toml components/_native.c
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[test]'

@@ -10,11 +10,15 @@ constants of :func:`constants` (as python-control's ``nlsys`` update function):
   motors' first-order lag solved exactly at the stage times, inputs held over the step;
 * :func:`outputs` -- the output vector for a state.
 
-:class:`Plant` is the stateful shell around them.
+:class:`Plant` is the stateful shell around them. It steps with :func:`advance` compiled
+(``components/_native.c``, the same operations in C: the same doubles, tests/test_native.py)
+where the package was built with a C compiler (:data:`NATIVE`); the Python here is the
+reference.
 """
 from __future__ import annotations
 
 import math
+import os
 from typing import NamedTuple
 
 from .airframe import HUMMINGBIRD, PlantParams, state_vars
@@ -174,6 +178,23 @@ def outputs(s, f, u, pc: PlantConstants) -> list:
     return [*s, *thrust, *speed, *omega]
 
 
+def native_constants(pc: PlantConstants) -> tuple:
+    """``pc`` flattened for the compiled :func:`advance` (``components/_native.c``): the body's
+    15 constants, then f_max, tau_up, tau_down, lag (1.0 / 0.0), n_substeps."""
+    m = pc.motors
+    return (*pc.body, m.f_max, m.tau_up, m.tau_down, 1.0 if m.lag else 0.0,
+            float(m.n_substeps))
+
+
+try:  # advance compiled (components/_native.c): the same doubles, a tenth of the time
+    from ._native import plant_advance as _compiled_advance
+except ImportError:  # built without a C compiler (or another platform's FMU): the Python
+    _compiled_advance = None
+#: whether :class:`Plant` steps with the compiled :func:`advance` (``QUADFDI_NATIVE=0``: never)
+NATIVE = _compiled_advance is not None and os.environ.get("QUADFDI_NATIVE", "1") != "0"
+_OFFSETS = (_CMD, _ALPHA, _WF, _WM)
+
+
 class Plant(Component):
     """The quadrotor of eqs. (1)-(7) with limited, lagged, possibly damaged rotors.
 
@@ -210,6 +231,7 @@ class Plant(Component):
     def __init__(self, params: PlantParams | None = None):
         super().__init__(params)
         self.c = constants(self.params)
+        self._flat = native_constants(self.c)
         self.x = [0.0] * 12
         self.f = [0.0] * 4
         self.reset()
@@ -221,7 +243,10 @@ class Plant(Component):
         self.update_outputs()
 
     def step(self, t: float, dt: float) -> None:
-        self.x, self.f = advance(self.x, self.f, self.u, dt, self.c)
+        if NATIVE:
+            self.x, self.f = _compiled_advance(self.x, self.f, self.u, dt, self._flat, _OFFSETS)
+        else:
+            self.x, self.f = advance(self.x, self.f, self.u, dt, self.c)
         self.update_outputs()
 
     def update_outputs(self) -> None:

@@ -193,7 +193,7 @@ def _contents(name: str) -> dict:
     module = sys.modules[component_class(name).__module__]
     summary = " ".join((module.__doc__ or name).strip().split("\n\n")[0].split())
     wrapper = wrapper_source(name, summary)
-    comp_files = sorted(_components_dir().glob("*.py"))
+    comp_files = sorted(_components_dir().glob("*.py")) + _compiled_components()
     reqs = _third_party(name, wrapper)
     requirements = ("\n".join(reqs) + "\n") if reqs else \
         f"# the {name} FMU imports only the Python standard library\n"
@@ -208,6 +208,18 @@ def _contents(name: str) -> dict:
     digest.update(b"native\0" + layer)
     return {"wrapper": wrapper, "components": comp_files, "requirements": requirements,
             "record": record, "digest": digest.hexdigest(), "pythonfmu": pythonfmu.__version__}
+
+
+def _compiled_components() -> list[Path]:
+    """The components' compiled module (``components/_native.c``, built by the package's
+    installation where a C compiler is), when it is there: the FMU ships it beside the Python
+    and a host of the same platform steps the compiled functions; elsewhere the import fails
+    and the component runs its Python (the same doubles either way)."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("quadfdi.components._native")
+    origin = Path(spec.origin) if spec is not None and spec.origin else None
+    return [origin] if origin is not None and origin.is_file() else []
 
 
 def fmu_digest(name: str) -> str:

@@ -1,0 +1,90 @@
+"""The components' compiled twins (components/_native.c) against their Python references: the
+very same doubles, bit for bit, on random states, on every branch of the motor model and
+integration, on a whole closed-loop flight, and the same refusals."""
+from __future__ import annotations
+
+import dataclasses
+import os
+import random
+import shutil
+import struct
+
+import pytest
+
+from quadfdi.components import plant as P
+from quadfdi.components.plant import HUMMINGBIRD, Plant, advance
+
+pytestmark = pytest.mark.skipif(P._compiled_advance is None and not shutil.which("cc"),
+                                reason="no C compiler: the package was built without its "
+                                "compiled twins")
+
+
+def _bits(values) -> list[bytes]:
+    return [struct.pack("<d", v) for v in values]
+
+
+def test_the_compiled_twins_were_built():
+    """Where a C compiler is, the installation built them and the plant steps with them
+    (unless ``QUADFDI_NATIVE=0``)."""
+    assert P._compiled_advance is not None
+    assert P.NATIVE == (os.environ.get("QUADFDI_NATIVE", "1") != "0")
+
+
+AIRFRAMES = {
+    "default": HUMMINGBIRD,
+    "no lag": dataclasses.replace(HUMMINGBIRD, tau_up=0.0, tau_down=0.0),
+    "lag rising only": dataclasses.replace(HUMMINGBIRD, tau_down=0.0),
+    "3 substeps": dataclasses.replace(HUMMINGBIRD, n_substeps=3),
+}
+
+
+@pytest.mark.parametrize("name", list(AIRFRAMES))
+def test_advance_compiled_is_the_python_bit_for_bit(name):
+    """Random states (tilts to 80 deg, fast spins), motor thrusts, commands beyond both limits,
+    damage below 0, between and above 1, -0.0 and wind; three step sizes."""
+    plant = Plant(AIRFRAMES[name])
+    rng = random.Random(name)
+    for _ in range(3000):
+        s = ([rng.uniform(-1.4, 1.4) for _ in range(3)] + [rng.uniform(-5, 5) for _ in range(3)]
+             + [rng.uniform(-30, 30) for _ in range(6)])
+        f = [rng.choice([0.0, rng.uniform(0, 6.0)]) for _ in range(4)]
+        u = ([rng.choice([-0.0, -1.0, 7.0, rng.uniform(0, 6)]) for _ in range(4)]
+             + [rng.choice([0.0, 1.0, -0.0, rng.uniform(-0.2, 1.2)]) for _ in range(4)]
+             + [rng.uniform(-3, 3) for _ in range(6)])
+        dt = rng.choice([0.001, 0.002, 0.01])
+        want_s, want_f = advance(s, f, u, dt, plant.c)
+        got_s, got_f = P._compiled_advance(s, f, u, dt, plant._flat, P._OFFSETS)
+        assert _bits(got_s + got_f) == _bits(want_s + want_f), (s, f, u, dt)
+
+
+def test_advance_compiled_refuses_what_the_python_refuses():
+    plant = Plant()
+    u = [1.0] * 4 + [0.0] * 10
+    with pytest.raises(ValueError, match="math domain error"):  # a negative motor thrust
+        advance(plant.x, [-1.0, 1.0, 1.0, 1.0], u, 0.001, plant.c)
+    with pytest.raises(ValueError, match="math domain error"):
+        P._compiled_advance(plant.x, [-1.0, 1.0, 1.0, 1.0], u, 0.001, plant._flat, P._OFFSETS)
+    with pytest.raises(TypeError):
+        P._compiled_advance(plant.x, plant.f, u, 0.001, plant._flat[:-1] + ("x",), P._OFFSETS)
+    with pytest.raises(ValueError, match="plant_advance: u has fewer than"):
+        P._compiled_advance(plant.x, plant.f, u[:10], 0.001, plant._flat, P._OFFSETS)
+
+
+def test_a_flight_is_the_same_with_and_without_the_compiled_twins(monkeypatch):
+    """The closed loop of every component, in-process, through the loss of rotor 2 at 3 s
+    (3.3 s at 1 ms): every output of every step has the same bits with Plant stepping its
+    Python."""
+    from quadfdi.orchestrator.observers import Recorder
+    from quadfdi.orchestrator.paths import SCENARIO_DIR
+    from quadfdi.orchestrator.run import build_master
+    from quadfdi.orchestrator.scenario import load_scenario
+
+    scenario = load_scenario(SCENARIO_DIR / "square_rotor2_loss.json")
+    tables = []
+    for native in (True, False):
+        monkeypatch.setattr(P, "NATIVE", native)
+        rec = Recorder()
+        build_master(scenario, "jacobi", None, "inprocess", None).run(3300, scenario.events,
+                                                                      [rec])
+        tables.append([_bits(c.tolist()) for c in rec.columns()])
+    assert len(tables[0][0]) == 3301 and tables[0] == tables[1]
