@@ -1,13 +1,15 @@
-/* quadfdi.components._native: compiled twins of pure dynamics functions.
+/* quadfdi.components._native: compiled twins of the components' pure dynamics functions
+ * (components/compiled.py says where they are used and how to switch them off).
  *
- * plant_advance is components/plant.py's advance (one communication step: RK4 on eq. (31),
- * the motors' first-order lag solved exactly at the stage times) written out in C, operation
- * for operation: the same IEEE additions and products in the same order, libm's sin, cos, exp
- * and sqrt (the ones Python's math module calls), no contraction into fused multiply-adds
- * (built with -ffp-contract=off). It returns the very same doubles as the Python function;
- * tests/test_native.py compares the two bit for bit on random states and on whole flights.
- * The Python stays the reference: read the equations there. Without a C compiler this module
- * is not built and the components run their Python (plant.py, ``NATIVE``).
+ * plant_advance is plant.py's advance (one communication step: RK4 on eq. (31), the motors'
+ * first-order lag solved exactly at the stage times); detector_observe is the arithmetic of
+ * detector.py's FaultDetector.step: the model thrust through the motor lag, observer 1 (eq. 33),
+ * observer 2 (eq. 40) and the estimates' update (eq. 42). Each is written out in C operation
+ * for operation: the same IEEE additions and products in the same order, libm's sin, cos, exp,
+ * sqrt and pow (the ones Python calls), no contraction into fused multiply-adds and no
+ * compiler's own math (built with -ffp-contract=off -fno-builtin). They return the very same
+ * doubles as the Python; tests/test_native.py compares the two bit for bit on random inputs
+ * and on whole flights. The Python stays the reference: read the equations there.
  *
  * Built by setuptools (pyproject.toml, ext-modules) against the limited API, so the one
  * shared object loads in every CPython >= 3.8 of the platform, also inside the FMUs.
@@ -23,6 +25,12 @@ static const double YAW_SIGN[4] = {-1.0, 1.0, -1.0, 1.0};
 /* Python's max(a, b) and min(a, b) for floats: the first argument unless the second is
    strictly larger (smaller); a NaN first argument stays, a NaN second one is never taken */
 static double py_max(double a, double b) { return b > a ? b : a; }
+/* Python's x ** 2 for a float: libm's pow of |x| (CPython's float_pow takes the absolute value
+   of a negative base with an integer exponent). Not x * x: glibc's pow is not correctly
+   rounded, and differs from the product in the last bit for some x (1.756 * 2.0709570102703885
+   is one). The build passes -fno-builtin so that the compiler does not turn pow(x, 2.0) into
+   x * x, nor any other math call into its own version. */
+static double py_square(double x) { return pow(x < 0.0 ? -x : x, 2.0); }
 static double py_min(double a, double b) { return b < a ? b : a; }
 
 /* the body's and the motors' constants, plant.PlantConstants flattened (Plant._native) */
@@ -94,12 +102,11 @@ static int read_doubles(PyObject *seq, Py_ssize_t first, Py_ssize_t n, double *o
                         const char *what)
 {
     if (!PyList_Check(seq) && !PyTuple_Check(seq)) {
-        PyErr_Format(PyExc_TypeError, "plant_advance: %s must be a list or tuple", what);
+        PyErr_Format(PyExc_TypeError, "%s must be a list or tuple", what);
         return -1;
     }
     if (PySequence_Size(seq) < first + n) {
-        PyErr_Format(PyExc_ValueError, "plant_advance: %s has fewer than %zd values", what,
-                     first + n);
+        PyErr_Format(PyExc_ValueError, "%s has fewer than %zd values", what, first + n);
         return -1;
     }
     for (Py_ssize_t i = 0; i < n; i++) {
@@ -139,10 +146,13 @@ static PyObject *plant_advance(PyObject *self, PyObject *args)
                           &i_alpha, &i_wf, &i_wm))
         return NULL;
     double s[12], f[4], cmd[4], alpha[4], wf[3], wm[3], cv[N_CONSTANTS];
-    if (read_doubles(s_obj, 0, 12, s, "s") || read_doubles(f_obj, 0, 4, f, "f")
-        || read_doubles(u_obj, i_cmd, 4, cmd, "u") || read_doubles(u_obj, i_alpha, 4, alpha, "u")
-        || read_doubles(u_obj, i_wf, 3, wf, "u") || read_doubles(u_obj, i_wm, 3, wm, "u")
-        || read_doubles(c_obj, 0, N_CONSTANTS, cv, "constants"))
+    if (read_doubles(s_obj, 0, 12, s, "plant_advance: s")
+        || read_doubles(f_obj, 0, 4, f, "plant_advance: f")
+        || read_doubles(u_obj, i_cmd, 4, cmd, "plant_advance: u")
+        || read_doubles(u_obj, i_alpha, 4, alpha, "plant_advance: u")
+        || read_doubles(u_obj, i_wf, 3, wf, "plant_advance: u")
+        || read_doubles(u_obj, i_wm, 3, wm, "plant_advance: u")
+        || read_doubles(c_obj, 0, N_CONSTANTS, cv, "plant_advance: constants"))
         return NULL;
     Constants c = {cv[0], cv[1], cv[2], cv[3], cv[4], cv[5], cv[6], cv[7], cv[8], cv[9], cv[10],
                    cv[11], cv[12], cv[13], cv[14], cv[15], cv[16], cv[17], cv[18] != 0.0,
@@ -207,10 +217,217 @@ static PyObject *plant_advance(PyObject *self, PyObject *args)
     return pair;
 }
 
+
+/* ---- the fault detector's observers (detector.py: FaultDetector.step without the command
+   delay and the decision) ------------------------------------------------------------------ */
+
+#define N_DETECTOR_CONSTANTS 33 /* detector_constants(): body 15, f_max, tau_up, tau_down,
+                                   w_translation, rho_alpha, f_norm, rotor_k 4 x 3 */
+#define MAX_SPARSE 144
+
+typedef struct {
+    int n_rows;
+    int row[12], count[12];
+    int col[MAX_SPARSE];
+    double val[MAX_SPARSE];
+} Sparse;
+
+/* a detector_rows() table: n_rows, then per row i, count, (j, v) * count */
+static int read_sparse(PyObject *obj, Sparse *m, const char *what)
+{
+    double buf[1 + 12 * 2 + MAX_SPARSE * 2];
+    Py_ssize_t size = PySequence_Size(obj);
+    if (size < 1 || size > (Py_ssize_t)(sizeof buf / sizeof buf[0])) {
+        PyErr_Format(PyExc_ValueError, "%s: a table of %zd values is not allowed", what, size);
+        return -1;
+    }
+    if (read_doubles(obj, 0, size, buf, what)) return -1;
+    Py_ssize_t k = 0, used = 0;
+    m->n_rows = (int)buf[k++];
+    if (m->n_rows < 0 || m->n_rows > 12) goto bad;
+    for (int r = 0; r < m->n_rows; r++) {
+        if (k + 2 > size) goto bad;
+        m->row[r] = (int)buf[k++];
+        m->count[r] = (int)buf[k++];
+        if (m->row[r] < 0 || m->row[r] > 11 || m->count[r] < 0
+            || used + m->count[r] > MAX_SPARSE || k + 2 * m->count[r] > size)
+            goto bad;
+        for (int e = 0; e < m->count[r]; e++) {
+            m->col[used] = (int)buf[k++];
+            m->val[used] = buf[k++];
+            if (m->col[used] < 0 || m->col[used] > 11) goto bad;
+            used++;
+        }
+    }
+    return 0;
+bad:
+    PyErr_Format(PyExc_ValueError, "%s: not a table of detector_rows()", what);
+    return -1;
+}
+
+/* detector.rates(xh, bx, w, h_rot, c): rows 7..12 of the observers' model */
+static void rates(const double *xh, const double *bx, const double *w, double h_rot,
+                  const Constants *c, double *out)
+{
+    double jx = c->jx, jy = c->jy, jz = c->jz;
+    double sp = bx[0], cp = bx[1], ct = bx[2], tt = bx[3], zx = bx[4], zy = bx[5], zz = bx[6];
+    double w1 = w[0], w2 = w[1], w3 = w[2], w4 = w[3];
+    double a = (w2 + w3 - w1 - w4) * c->l_w / jx;
+    double b = (w1 + w2 - w3 - w4) * c->l_l / jy;
+    double d = (w2 - w1 + w4 - w3) * c->mu / jz;
+    double sb = sp * b + cp * d;
+    double inv_m = c->inv_m;
+    double thrust = (w1 + w2 + w3 + w4) * inv_m;
+    double phi = xh[0], theta = xh[1];
+    double phid = xh[6], thetad = xh[7], psid = xh[8];
+    double hsp = sin(phi), hcp = cos(phi);
+    double hst = sin(theta), hct = cos(theta);
+    double htt = hst / hct;
+    double pr = phid - hst * psid;
+    double qr = hcp * thetad + hsp * hct * psid;
+    double rr = -hsp * thetad + hcp * hct * psid;
+    double e = -(qr * rr * (jz - jy) + qr * h_rot + c->drag_p * pr) / jx;
+    double f = -(pr * rr * (jx - jz) - pr * h_rot + c->drag_q * qr) / jy;
+    double g = -(pr * qr * (jy - jx) + c->drag_r * rr) / jz;
+    double hb = hsp * f + hcp * g;
+    out[0] = phid * thetad * htt + thetad * psid / hct + e + hb * htt + a + sb * tt;
+    out[1] = -phid * psid * hct + hcp * f - hsp * g + cp * b - sp * d;
+    out[2] = phid * thetad / hct + thetad * psid * htt + hb / hct + sb / ct;
+    out[3] = -c->drag_x * xh[9] * inv_m - thrust * zx;
+    out[4] = -c->drag_y * xh[10] * inv_m - thrust * zy;
+    out[5] = c->g - c->drag_z * xh[11] * inv_m - thrust * zz;
+}
+
+/* FaultDetector._observe: model derivative d (12) plus L (x - xh), second order in dt */
+static void observe(const double *xh, const double *x, double *d, double dt, const Sparse *L,
+                    double *out)
+{
+    double e[12];
+    for (int k = 0; k < 12; k++) e[k] = x[k] - xh[k];
+    int used = 0;
+    for (int r = 0; r < L->n_rows; r++) {
+        int i = L->row[r];
+        double acc = d[i];
+        for (int n = 0; n < L->count[r]; n++, used++) acc += L->val[used] * e[L->col[used]];
+        d[i] = acc;
+    }
+    double h2 = 0.5 * dt * dt;
+    for (int k = 0; k < 6; k++) out[k] = xh[k] + dt * d[k] + h2 * d[k + 6];
+    for (int k = 6; k < 12; k++) out[k] = xh[k] + dt * d[k];
+}
+
+static PyObject *detector_observe(PyObject *self, PyObject *args)
+{
+    PyObject *x_obj, *cmd_obj, *F_obj, *alpha_obj, *xh1_obj, *xh2_obj, *c_obj, *L_obj, *Xi_obj;
+    double dt;
+    if (!PyArg_ParseTuple(args, "OOOOOOdOOO", &x_obj, &cmd_obj, &F_obj, &alpha_obj, &xh1_obj,
+                          &xh2_obj, &dt, &c_obj, &L_obj, &Xi_obj))
+        return NULL;
+    double x[12], cmds[4], F[4], alpha[4], xh1[12], xh2[12], cv[N_DETECTOR_CONSTANTS];
+    Sparse L, Xi;
+    if (read_doubles(x_obj, 0, 12, x, "detector_observe: x")
+        || read_doubles(cmd_obj, 0, 4, cmds, "detector_observe: cmds")
+        || read_doubles(F_obj, 0, 4, F, "detector_observe: F")
+        || read_doubles(alpha_obj, 0, 4, alpha, "detector_observe: alpha")
+        || read_doubles(xh1_obj, 0, 12, xh1, "detector_observe: xh1")
+        || read_doubles(xh2_obj, 0, 12, xh2, "detector_observe: xh2")
+        || read_doubles(c_obj, 0, N_DETECTOR_CONSTANTS, cv, "detector_observe: constants")
+        || read_sparse(L_obj, &L, "detector_observe: L") || read_sparse(Xi_obj, &Xi,
+                                                                         "detector_observe: Xi"))
+        return NULL;
+    Constants c = {cv[0], cv[1], cv[2], cv[3], cv[4], cv[5], cv[6], cv[7], cv[8], cv[9], cv[10],
+                   cv[11], cv[12], cv[13], cv[14], cv[15], cv[16], cv[17], 1, 1};
+    double w_translation = cv[18], rho_alpha = cv[19], f_norm = cv[20];
+    const double *rotor_k = cv + 21;
+    double fmax = c.f_max;
+    /* model thrust: the commands through the motors' lag, and its mean over the step */
+    double fmean[4];
+    for (int i = 0; i < 4; i++) {
+        double cmd = py_min(py_max(cmds[i], 0.0), fmax);
+        double f0 = F[i];
+        double tau = cmd > f0 ? c.tau_up : c.tau_down;
+        if (tau > 0.0) {
+            double k = exp(-dt / tau);
+            F[i] = cmd + (f0 - cmd) * k;
+            fmean[i] = cmd + (f0 - cmd) * tau / dt * (1.0 - k);
+        } else {
+            F[i] = cmd;
+            fmean[i] = cmd;
+        }
+    }
+    /* measured_terms(x) */
+    double bx[7];
+    {
+        double sp = sin(x[0]), cp = cos(x[0]);
+        double ct = cos(x[1]);
+        double tt = sin(x[1]) / ct;
+        double zsp = sin(x[0]), zcp = cos(x[0]), zst = sin(x[1]), zct = cos(x[1]);
+        double zss = sin(x[2]), zcs = cos(x[2]);
+        bx[0] = sp; bx[1] = cp; bx[2] = ct; bx[3] = tt;
+        bx[4] = zcs * zst * zcp + zss * zsp;
+        bx[5] = zss * zst * zcp - zcs * zsp;
+        bx[6] = zct * zcp;
+    }
+    /* spin_momentum(fmean, c) */
+    double h_rot = 0.0;
+    for (int i = 0; i < 4; i++) h_rot -= YAW_SIGN[i] * c.ip_kf * sqrt(py_max(fmean[i], 0.0));
+    double w2[4], d1[12], d2[12];
+    for (int i = 0; i < 4; i++) w2[i] = (1.0 - alpha[i]) * fmean[i];
+    for (int k = 0; k < 6; k++) {
+        d1[k] = xh1[6 + k];
+        d2[k] = xh2[6 + k];
+    }
+    rates(xh1, bx, fmean, h_rot, &c, d1 + 6);
+    rates(xh2, bx, w2, h_rot, &c, d2 + 6);
+    /* eq. (42): the estimates' gradient through Xi x_bar, projected onto [0, 1] */
+    double xbar[12], xi[12] = {0};
+    for (int k = 0; k < 12; k++) xbar[k] = x[k] - xh2[k];
+    int used = 0;
+    for (int r = 0; r < Xi.n_rows; r++) {
+        double acc = 0.0;
+        for (int n = 0; n < Xi.count[r]; n++, used++) acc += Xi.val[used] * xbar[Xi.col[used]];
+        xi[Xi.row[r]] = acc;
+    }
+    double sp = bx[0], cp = bx[1], ct = bx[2], tt = bx[3];
+    double g0 = xi[6];
+    double g1 = sp * tt * xi[6] + cp * xi[7] + sp / ct * xi[8];
+    double g2 = cp * tt * xi[6] - sp * xi[7] + cp / ct * xi[8];
+    double gv = -(bx[4] * xi[9] + bx[5] * xi[10] + bx[6] * xi[11]) * c.inv_m;
+    gv *= w_translation;
+    double gain = dt * rho_alpha;
+    double alpha_new[4];
+    for (int i = 0; i < 4; i++) {
+        double grad = rotor_k[3 * i] * g0 + rotor_k[3 * i + 1] * g1 + rotor_k[3 * i + 2] * g2 + gv;
+        double f = fmean[i];
+        double a = alpha[i] - gain * f / (1.0 + py_square(f / f_norm)) * grad;
+        alpha_new[i] = a < 0.0 ? 0.0 : (a > 1.0 ? 1.0 : a);
+    }
+    double r[12], xh1_new[12], xh2_new[12];
+    for (int k = 0; k < 12; k++) r[k] = x[k] - xh1[k];
+    observe(xh1, x, d1, dt, &L, xh1_new);
+    observe(xh2, x, d2, dt, &L, xh2_new);
+    PyObject *items[5] = {new_list(F, 4), new_list(r, 12), new_list(xh1_new, 12),
+                          new_list(xh2_new, 12), new_list(alpha_new, 4)};
+    PyObject *out = PyTuple_New(5);
+    for (int i = 0; i < 5; i++) {
+        if (items[i] == NULL || out == NULL) {
+            for (int j = 0; j < 5; j++) Py_XDECREF(items[j]);
+            Py_XDECREF(out);
+            return NULL;
+        }
+    }
+    for (int i = 0; i < 5; i++) PyTuple_SetItem(out, i, items[i]);
+    return out;
+}
+
 static PyMethodDef METHODS[] = {
     {"plant_advance", plant_advance, METH_VARARGS,
      "plant_advance(s, f, u, dt, constants, (i_cmd, i_alpha, i_wf, i_wm)) -> (s, f): "
-     "plant.advance compiled, bit for bit the same (constants: Plant._native)."},
+     "plant.advance compiled, bit for bit the same (constants: plant.native_constants)."},
+    {"detector_observe", detector_observe, METH_VARARGS,
+     "detector_observe(x, cmds, F, alpha, xh1, xh2, dt, constants, L, Xi) -> (F, r, xh1, xh2, "
+     "alpha): FaultDetector.step's observers and estimates compiled, bit for bit the same "
+     "(constants: detector.native_constants, L and Xi: detector.native_rows)."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef MODULE = {PyModuleDef_HEAD_INIT, "_native",

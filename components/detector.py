@@ -28,6 +28,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
+from . import compiled
 from .airframe import HUMMINGBIRD, ModelParams, state_vars
 from .decision import Window, decide
 from .errors import ParameterError, StepError
@@ -261,6 +262,25 @@ def _rows(triples) -> tuple:
     return tuple((i, tuple(r)) for i, r in rows.items())
 
 
+def native_constants(p: "DetectorParams", c: BodyConstants, rotor_k) -> tuple:
+    """What the compiled observers (:mod:`.compiled`, ``detector_observe``) take: the model's
+    15 body constants, f_max, tau_up, tau_down, w_translation, rho_alpha, f_norm, then the four
+    rotors' (roll, pitch, yaw) torque factors."""
+    return (*c, p.f_max, p.tau_up, p.tau_down, p.w_translation, p.rho_alpha, p.f_norm,
+            *(k for rotor in rotor_k for k in rotor))
+
+
+def native_rows(rows) -> tuple:
+    """:func:`_rows` flattened for the compiled observers: the number of rows, then per row
+    its index, its number of entries and (column, value) for each."""
+    flat = [float(len(rows))]
+    for i, row in rows:
+        flat += [float(i), float(len(row))]
+        for j, v in row:
+            flat += [float(j), v]
+    return tuple(flat)
+
+
 class FaultDetector(Component):
     """See the module docstring. Inputs at t (state, commands) update the observers to t + dt."""
 
@@ -292,6 +312,8 @@ class FaultDetector(Component):
         floor = [p.k_noise * sd for sd in residue_sigmas(p)]
         self._K3u = [max(k, f) for k, f in zip(p.K_u3, floor)]
         self._K3l = [max(k, f) for k, f in zip(p.K_l3, floor)]
+        self._flat = native_constants(p, self.c, self._rotor_k)
+        self._L_flat, self._Xi_flat = native_rows(self._L_rows), native_rows(self._Xi_rows)
         self._dt = None
         self.reset()
 
@@ -363,6 +385,13 @@ class FaultDetector(Component):
         if self._cmds:
             self._cmds.append(cmds)
             cmds = self._cmds.pop(0)
+        if compiled.NATIVE:  # the same arithmetic as below, in C (components/_native.c)
+            self.F, r, xh1, xh2, alpha = compiled.twins.detector_observe(
+                x, cmds, self.F, self.alpha, self.xh1, self.xh2, dt, self._flat, self._L_flat,
+                self._Xi_flat)
+            self._decide(dt, r)
+            self.xh1, self.xh2, self.alpha = xh1, xh2, alpha
+            return
         # model thrust: the commands through the motors' lag; its mean over the step drives the model
         fmean = []
         for i in range(4):

@@ -11,16 +11,15 @@ constants of :func:`constants` (as python-control's ``nlsys`` update function):
 * :func:`outputs` -- the output vector for a state.
 
 :class:`Plant` is the stateful shell around them. It steps with :func:`advance` compiled
-(``components/_native.c``, the same operations in C: the same doubles, tests/test_native.py)
-where the package was built with a C compiler (:data:`NATIVE`); the Python here is the
-reference.
+(:mod:`.compiled`: the same operations in C, the same doubles) where the package was built
+with a C compiler; the Python here is the reference.
 """
 from __future__ import annotations
 
 import math
-import os
 from typing import NamedTuple
 
+from . import compiled
 from .airframe import HUMMINGBIRD, PlantParams, state_vars
 from .errors import ParameterError
 from .interface import Component, layout, vector
@@ -186,12 +185,6 @@ def native_constants(pc: PlantConstants) -> tuple:
             float(m.n_substeps))
 
 
-try:  # advance compiled (components/_native.c): the same doubles, a tenth of the time
-    from ._native import plant_advance as _compiled_advance
-except ImportError:  # built without a C compiler (or another platform's FMU): the Python
-    _compiled_advance = None
-#: whether :class:`Plant` steps with the compiled :func:`advance` (``QUADFDI_NATIVE=0``: never)
-NATIVE = _compiled_advance is not None and os.environ.get("QUADFDI_NATIVE", "1") != "0"
 _OFFSETS = (_CMD, _ALPHA, _WF, _WM)
 
 
@@ -243,8 +236,9 @@ class Plant(Component):
         self.update_outputs()
 
     def step(self, t: float, dt: float) -> None:
-        if NATIVE:
-            self.x, self.f = _compiled_advance(self.x, self.f, self.u, dt, self._flat, _OFFSETS)
+        if compiled.NATIVE:
+            self.x, self.f = compiled.twins.plant_advance(self.x, self.f, self.u, dt,
+                                                          self._flat, _OFFSETS)
         else:
             self.x, self.f = advance(self.x, self.f, self.u, dt, self.c)
         self.update_outputs()

@@ -1,6 +1,6 @@
-"""The components' compiled twins (components/_native.c) against their Python references: the
-very same doubles, bit for bit, on random states, on every branch of the motor model and
-integration, on a whole closed-loop flight, and the same refusals."""
+"""The components' compiled twins (components/_native.c, components/compiled.py) against their
+Python references: the very same doubles, bit for bit, on random inputs, on every branch of the
+motor models and the integration, on a whole closed-loop flight, and the same refusals."""
 from __future__ import annotations
 
 import dataclasses
@@ -11,10 +11,13 @@ import struct
 
 import pytest
 
+from quadfdi.components import compiled
 from quadfdi.components import plant as P
+from quadfdi.components.detector import DEFAULT_DETECTOR, IN as DIN, FaultDetector
 from quadfdi.components.plant import HUMMINGBIRD, Plant, advance
 
-pytestmark = pytest.mark.skipif(P._compiled_advance is None and not shutil.which("cc"),
+TWINS = compiled.twins
+pytestmark = pytest.mark.skipif(TWINS is None and not shutil.which("cc"),
                                 reason="no C compiler: the package was built without its "
                                 "compiled twins")
 
@@ -26,8 +29,8 @@ def _bits(values) -> list[bytes]:
 def test_the_compiled_twins_were_built():
     """Where a C compiler is, the installation built them and the plant steps with them
     (unless ``QUADFDI_NATIVE=0``)."""
-    assert P._compiled_advance is not None
-    assert P.NATIVE == (os.environ.get("QUADFDI_NATIVE", "1") != "0")
+    assert TWINS is not None
+    assert compiled.NATIVE == (os.environ.get("QUADFDI_NATIVE", "1") != "0")
 
 
 AIRFRAMES = {
@@ -53,7 +56,7 @@ def test_advance_compiled_is_the_python_bit_for_bit(name):
              + [rng.uniform(-3, 3) for _ in range(6)])
         dt = rng.choice([0.001, 0.002, 0.01])
         want_s, want_f = advance(s, f, u, dt, plant.c)
-        got_s, got_f = P._compiled_advance(s, f, u, dt, plant._flat, P._OFFSETS)
+        got_s, got_f = TWINS.plant_advance(s, f, u, dt, plant._flat, P._OFFSETS)
         assert _bits(got_s + got_f) == _bits(want_s + want_f), (s, f, u, dt)
 
 
@@ -63,17 +66,17 @@ def test_advance_compiled_refuses_what_the_python_refuses():
     with pytest.raises(ValueError, match="math domain error"):  # a negative motor thrust
         advance(plant.x, [-1.0, 1.0, 1.0, 1.0], u, 0.001, plant.c)
     with pytest.raises(ValueError, match="math domain error"):
-        P._compiled_advance(plant.x, [-1.0, 1.0, 1.0, 1.0], u, 0.001, plant._flat, P._OFFSETS)
+        TWINS.plant_advance(plant.x, [-1.0, 1.0, 1.0, 1.0], u, 0.001, plant._flat, P._OFFSETS)
     with pytest.raises(TypeError):
-        P._compiled_advance(plant.x, plant.f, u, 0.001, plant._flat[:-1] + ("x",), P._OFFSETS)
+        TWINS.plant_advance(plant.x, plant.f, u, 0.001, plant._flat[:-1] + ("x",), P._OFFSETS)
     with pytest.raises(ValueError, match="plant_advance: u has fewer than"):
-        P._compiled_advance(plant.x, plant.f, u[:10], 0.001, plant._flat, P._OFFSETS)
+        TWINS.plant_advance(plant.x, plant.f, u[:10], 0.001, plant._flat, P._OFFSETS)
 
 
 def test_a_flight_is_the_same_with_and_without_the_compiled_twins(monkeypatch):
     """The closed loop of every component, in-process, through the loss of rotor 2 at 3 s
-    (3.3 s at 1 ms): every output of every step has the same bits with Plant stepping its
-    Python."""
+    (3.3 s at 1 ms): every output of every step has the same bits with the components stepping
+    their Python."""
     from quadfdi.orchestrator.observers import Recorder
     from quadfdi.orchestrator.paths import SCENARIO_DIR
     from quadfdi.orchestrator.run import build_master
@@ -82,9 +85,59 @@ def test_a_flight_is_the_same_with_and_without_the_compiled_twins(monkeypatch):
     scenario = load_scenario(SCENARIO_DIR / "square_rotor2_loss.json")
     tables = []
     for native in (True, False):
-        monkeypatch.setattr(P, "NATIVE", native)
+        monkeypatch.setattr(compiled, "NATIVE", native)
         rec = Recorder()
         build_master(scenario, "jacobi", None, "inprocess", None).run(3300, scenario.events,
                                                                       [rec])
         tables.append([_bits(c.tolist()) for c in rec.columns()])
     assert len(tables[0][0]) == 3301 and tables[0] == tables[1]
+
+
+DETECTORS = {
+    "default": DEFAULT_DETECTOR,
+    "no motor lag, no delay": dataclasses.replace(DEFAULT_DETECTOR, tau_up=0.0, tau_down=0.0,
+                                                  measurement_delay=0),
+    "translation weighted": dataclasses.replace(DEFAULT_DETECTOR, w_translation=0.5),
+}
+
+
+@pytest.mark.parametrize("name", list(DETECTORS))
+def test_detector_observe_compiled_is_the_python_bit_for_bit(name, monkeypatch):
+    """A detector fed random measurements and commands (beyond both thrust limits) steps its
+    Python; before each step the compiled observers are handed the same state and inputs, and
+    the model thrust, both observers' estimates and the loss estimates agree to the bit. (The
+    square in eq. 42's normalization is libm's pow, as in Python, not a product: the two differ
+    in the last bit for some thrusts.)"""
+    monkeypatch.setattr(compiled, "NATIVE", False)
+    d = FaultDetector(DETECTORS[name])
+    rng = random.Random(name)
+    d.reset()
+    moved = False
+    for k in range(2500):
+        u = list(d.u)
+        for i in range(12):
+            u[i] = rng.gauss(0.0, 0.3 if i < 6 else 1.0)
+        for i in range(DIN.thrust_cmd, DIN.thrust_cmd + 4):
+            u[i] = rng.uniform(-0.5, 6.5)
+        d.u = u
+        cmds = list(d._cmds[0]) if d._cmds else u[DIN.thrust_cmd:DIN.thrust_cmd + 4]
+        got = None if d._dt is None else TWINS.detector_observe(
+            u[:12], cmds, d.F, d.alpha, d.xh1, d.xh2, 0.001, d._flat, d._L_flat, d._Xi_flat)
+        r = [a - b for a, b in zip(u[:12], d.xh1)]
+        d.step(k * 0.001, 0.001)
+        if got is not None:
+            assert _bits(got[0] + got[1] + got[2] + got[3] + got[4]) == \
+                _bits(d.F + r + d.xh1 + d.xh2 + d.alpha), k
+        moved = moved or any(0.0 < a < 1.0 for a in d.alpha)
+    assert moved  # the estimates were inside (0, 1), not only at the projection's ends
+
+
+def test_detector_observe_refuses_a_table_it_cannot_read():
+    d = FaultDetector()
+    x = [0.0] * 12
+    with pytest.raises(ValueError, match="detector_observe: L: not a table"):
+        TWINS.detector_observe(x, [1.0] * 4, d.F, d.alpha, x, x, 0.001, d._flat, (1.0, 13.0),
+                               d._Xi_flat)
+    with pytest.raises(ValueError, match="detector_observe: constants has fewer than 33"):
+        TWINS.detector_observe(x, [1.0] * 4, d.F, d.alpha, x, x, 0.001, d._flat[:5],
+                               d._L_flat, d._Xi_flat)
