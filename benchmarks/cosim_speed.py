@@ -19,10 +19,11 @@ of the system (that component steps every n base steps: the SSD's ``osp:StepSize
 libcosim reads too), side by side with the single-rate runs, and the ratios multi-rate /
 single-rate are printed.
 
-The engine table: our master's in-process, cosim and cosim with the FMUs' direct lane switched
+The engine table: our master's in-process, cosim, cosim with the FMUs' direct lane switched
 off (``QUADFDI_FMU_LANE=0``: every FMI call through pythonfmu's layer, as before the lane; see
-docs/fmus.md) alternate ``--engine-repeat`` times (default 2) and the fastest of each is kept;
-libcosim runs once.
+docs/fmus.md) and in-process with the components' compiled twins switched off
+(:mod:`quadfdi.components.compiled`: every component in Python) alternate ``--engine-repeat``
+times (default 2) and the fastest of each is kept; libcosim runs once.
 
 Default scenario: ssp/scenarios/square_rotor2_loss.json (square course, rotor 2 lost at 3 s,
 20 s at 1 ms). Every engine records every output at every step (our master's Recorder,
@@ -213,6 +214,18 @@ def lane_off_run(scenario: Path, fmu_dir: Path, out: Path) -> dict:
             os.environ["QUADFDI_FMU_LANE"] = old
 
 
+def twins_off_run(scenario: Path, fmu_dir: Path, out: Path) -> dict:
+    """An in-process run with the components' compiled twins switched off
+    (quadfdi.components.compiled: the plant's and the detector's arithmetic in Python)."""
+    from quadfdi.components import compiled
+
+    old, compiled.NATIVE = compiled.NATIVE, False
+    try:
+        return master_run(scenario, "inprocess", fmu_dir, out)
+    finally:
+        compiled.NATIVE = old
+
+
 def engine_rows(scenario: Path, sc, fmu_dir: Path, system: Path, work: Path,
                 skip_libcosim: bool, best_of: int = 2) -> dict:
     """Run and print the engines on ``scenario`` (our master's three runs alternating,
@@ -222,11 +235,14 @@ def engine_rows(scenario: Path, sc, fmu_dir: Path, system: Path, work: Path,
         runs["cos"].append(master_run(scenario, "cosim", fmu_dir, work / "cosim"))
         runs["inp"].append(master_run(scenario, "inprocess", fmu_dir, work / "inprocess"))
         runs["off"].append(lane_off_run(scenario, fmu_dir, work / "cosim-lane-off"))
-    cos, inp, off = (min(runs[k], key=lambda r: r["wall_time"]) for k in ("cos", "inp", "off"))
+        runs["py"].append(twins_off_run(scenario, fmu_dir, work / "inprocess-python"))
+    cos, inp, off, py = (min(runs[k], key=lambda r: r["wall_time"])
+                         for k in ("cos", "inp", "off", "py"))
     lc = None if skip_libcosim else libcosim_run(scenario, system)
     rows = [("our master, inprocess", inp["wall_time"], inp["steps"], inp["status"], None),
             ("our master, cosim (fmpy)", cos["wall_time"], cos["steps"], cos["status"], None),
-            ("cosim, lane off", off["wall_time"], off["steps"], off["status"], None)]
+            ("cosim, lane off", off["wall_time"], off["steps"], off["status"], None),
+            ("inprocess, twins off", py["wall_time"], py["steps"], py["status"], None)]
     if lc is not None:
         rows.append(("libcosim (libcosimpy)", lc["run"], lc["steps"], lc["status"], lc["load"]))
     print(f"{'engine':<26}{'run s':>9}{'us/step':>10}{'x real time':>13}  status")
@@ -238,7 +254,8 @@ def engine_rows(scenario: Path, sc, fmu_dir: Path, system: Path, work: Path,
     per = {n: w / max(s, 1) for n, w, s, _, _ in rows}
     c, i = per["our master, cosim (fmpy)"], per["our master, inprocess"]
     text = (f"ratios per step (best of {max(best_of, 1)}): cosim / inprocess = {c / i:.2f}, "
-            f"cosim / cosim with the lane off = {c / per['cosim, lane off']:.2f}")
+            f"cosim / cosim with the lane off = {c / per['cosim, lane off']:.2f}, "
+            f"inprocess / inprocess with the twins off = {i / per['inprocess, twins off']:.2f}")
     if lc is not None:
         lcs = per["libcosim (libcosimpy)"]
         text += f", cosim / libcosim = {c / lcs:.2f}, libcosim / inprocess = {lcs / i:.2f}"
