@@ -420,6 +420,132 @@ static PyObject *detector_observe(PyObject *self, PyObject *args)
     return out;
 }
 
+
+/* ---- the sensors (sensors.py: Sensors.step) ------------------------------------------------ */
+
+static PyObject *str_gauss_next, *str_random;
+
+/* random.Random.gauss(0.0, 1.0) of CPython (Lib/random.py): Box-Muller on two random() draws,
+   the second value kept in the generator's gauss_next for the next call. compiled.py checks at
+   import that this gives the interpreter's own values and generator state. */
+static int py_gauss(PyObject *rng, double *out)
+{
+    PyObject *zobj = PyObject_GetAttr(rng, str_gauss_next);
+    if (zobj == NULL) return -1;
+    if (PyObject_SetAttr(rng, str_gauss_next, Py_None)) {
+        Py_DECREF(zobj);
+        return -1;
+    }
+    double z;
+    if (zobj == Py_None) {
+        Py_DECREF(zobj);
+        double r[2];
+        for (int i = 0; i < 2; i++) {
+            PyObject *v = PyObject_CallMethodObjArgs(rng, str_random, NULL);
+            if (v == NULL) return -1;
+            r[i] = PyFloat_AsDouble(v);
+            Py_DECREF(v);
+            if (r[i] == -1.0 && PyErr_Occurred()) return -1;
+        }
+        double x2pi = r[0] * 6.283185307179586; /* math.tau */
+        double g2rad = sqrt(-2.0 * log(1.0 - r[1]));
+        z = cos(x2pi) * g2rad;
+        PyObject *next = PyFloat_FromDouble(sin(x2pi) * g2rad);
+        if (next == NULL) return -1;
+        int bad = PyObject_SetAttr(rng, str_gauss_next, next);
+        Py_DECREF(next);
+        if (bad) return -1;
+    } else {
+        z = PyFloat_AsDouble(zobj);
+        Py_DECREF(zobj);
+        if (z == -1.0 && PyErr_Occurred()) return -1;
+    }
+    *out = 0.0 + z * 1.0; /* mu + z * sigma */
+    return 0;
+}
+
+static PyObject *gauss(PyObject *self, PyObject *rng)
+{
+    double z;
+    if (py_gauss(rng, &z)) return NULL;
+    return PyFloat_FromDouble(z);
+}
+
+static int set_float(PyObject *list, Py_ssize_t i, double v)
+{
+    PyObject *x = PyFloat_FromDouble(v);
+    if (x == NULL) return -1;
+    return PyList_SetItem(list, i, x); /* steals x */
+}
+
+/* Sensors.step after its first-step set-up: per channel the latency buffer, the bias drift
+   (a first-order Gauss-Markov process) and the white noise, y, drift and the buffers changed
+   in place */
+static PyObject *sensors_step(PyObject *self, PyObject *args)
+{
+    PyObject *u, *y, *drift, *history, *rngs, *ds_obj, *a_obj, *k_obj, *sig_obj, *b_obj;
+    if (!PyArg_ParseTuple(args, "OO!O!O!OOOOOO", &u, &PyList_Type, &y, &PyList_Type, &drift,
+                          &PyList_Type, &history, &rngs, &ds_obj, &a_obj, &k_obj, &sig_obj,
+                          &b_obj))
+        return NULL;
+    double ds[12], a[12], k[12], sig[12], b[12];
+    if (read_doubles(ds_obj, 0, 12, ds, "sensors_step: drift_sigma")
+        || read_doubles(a_obj, 0, 12, a, "sensors_step: a")
+        || read_doubles(k_obj, 0, 12, k, "sensors_step: drift_k")
+        || read_doubles(sig_obj, 0, 12, sig, "sensors_step: sigma")
+        || read_doubles(b_obj, 0, 12, b, "sensors_step: bias"))
+        return NULL;
+    if (PyList_Size(y) < 12 || PyList_Size(drift) < 12 || PyList_Size(history) < 12
+        || PySequence_Size(u) < 12 || PySequence_Size(rngs) < 12) {
+        PyErr_SetString(PyExc_ValueError, "sensors_step: 12 channels are needed");
+        return NULL;
+    }
+    for (Py_ssize_t c = 0; c < 12; c++) {
+        PyObject *h = PyList_GetItem(history, c);
+        PyObject *uc = PySequence_GetItem(u, c);
+        if (h == NULL || uc == NULL || !PyList_Check(h) || PyList_Size(h) < 1) {
+            Py_XDECREF(uc);
+            if (!PyErr_Occurred())
+                PyErr_SetString(PyExc_ValueError, "sensors_step: a latency buffer is empty");
+            return NULL;
+        }
+        int bad = PyList_Append(h, uc) || PyList_SetSlice(h, 0, 1, NULL);
+        Py_DECREF(uc);
+        if (bad) return NULL;
+        PyObject *rng = PySequence_GetItem(rngs, c);
+        if (rng == NULL) return NULL;
+        double d = PyFloat_AsDouble(PyList_GetItem(drift, c));
+        if (d == -1.0 && PyErr_Occurred()) {
+            Py_DECREF(rng);
+            return NULL;
+        }
+        double z, noise = 0.0;
+        if (ds[c] > 0.0) {
+            if (py_gauss(rng, &z)) {
+                Py_DECREF(rng);
+                return NULL;
+            }
+            d = a[c] * d + k[c] * z;
+            if (set_float(drift, c, d)) {
+                Py_DECREF(rng);
+                return NULL;
+            }
+        }
+        if (sig[c] > 0.0) {
+            if (py_gauss(rng, &z)) {
+                Py_DECREF(rng);
+                return NULL;
+            }
+            noise = sig[c] * z;
+        }
+        Py_DECREF(rng);
+        double h0 = PyFloat_AsDouble(PyList_GetItem(h, 0));
+        if (h0 == -1.0 && PyErr_Occurred()) return NULL;
+        if (set_float(y, c, h0 + b[c] + d + noise)) return NULL;
+    }
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef METHODS[] = {
     {"plant_advance", plant_advance, METH_VARARGS,
      "plant_advance(s, f, u, dt, constants, (i_cmd, i_alpha, i_wf, i_wm)) -> (s, f): "
@@ -428,10 +554,22 @@ static PyMethodDef METHODS[] = {
      "detector_observe(x, cmds, F, alpha, xh1, xh2, dt, constants, L, Xi) -> (F, r, xh1, xh2, "
      "alpha): FaultDetector.step's observers and estimates compiled, bit for bit the same "
      "(constants: detector.native_constants, L and Xi: detector.native_rows)."},
+    {"sensors_step", sensors_step, METH_VARARGS,
+     "sensors_step(u, y, drift, history, rngs, drift_sigma, a, drift_k, sigma, bias): "
+     "Sensors.step's channel loop compiled, bit for bit the same (y, drift, history changed "
+     "in place)."},
+    {"gauss", gauss, METH_O,
+     "gauss(rng) -> rng.gauss(0.0, 1.0), CPython's algorithm in C on rng's own random()."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef MODULE = {PyModuleDef_HEAD_INIT, "_native",
                                     "Compiled twins of the components' pure dynamics functions.",
                                     -1, METHODS};
 
-PyMODINIT_FUNC PyInit__native(void) { return PyModule_Create(&MODULE); }
+PyMODINIT_FUNC PyInit__native(void)
+{
+    str_gauss_next = PyUnicode_InternFromString("gauss_next");
+    str_random = PyUnicode_InternFromString("random");
+    if (str_gauss_next == NULL || str_random == NULL) return NULL;
+    return PyModule_Create(&MODULE);
+}

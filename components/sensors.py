@@ -33,6 +33,7 @@ import math
 import random
 from dataclasses import dataclass
 
+from . import compiled
 from .airframe import state_vars
 from .interface import Component, layout
 from .params import param
@@ -174,6 +175,11 @@ class Sensors(Component):
             self._drift_k = [s * math.sqrt(1.0 - a * a) for s, a in zip(self._drift_sigma,
                                                                        self._a)]
             self._a_dt = dt
+        if compiled.NATIVE and compiled.GAUSS_AGREES:  # the same loop in C (_native.c)
+            compiled.twins.sensors_step(self.u, self.y, self.drift, self.history, self._rngs,
+                                        self._drift_sigma, self._a, self._drift_k,
+                                        self._sigma, self._bias)
+            return
         y, u, drift = self.y, self.u, self.drift
         for c, h, rng, s, a, k, sigma, b in zip(range(12), self.history, self._rngs,
                                                 self._drift_sigma, self._a, self._drift_k,

@@ -141,3 +141,43 @@ def test_detector_observe_refuses_a_table_it_cannot_read():
     with pytest.raises(ValueError, match="detector_observe: constants has fewer than 33"):
         TWINS.detector_observe(x, [1.0] * 4, d.F, d.alpha, x, x, 0.001, d._flat[:5],
                                d._L_flat, d._Xi_flat)
+
+
+def test_the_compiled_gaussian_draws_are_this_interpreters():
+    """CPython's random.gauss written out in C: the same draws and generator state as the
+    running interpreter's (compiled.py checks it at import; the sensors use the twin only
+    then)."""
+    assert compiled.GAUSS_AGREES
+    mine, theirs = random.Random(7), random.Random(7)
+    draws = [(TWINS.gauss(mine), theirs.gauss(0.0, 1.0)) for _ in range(1001)]
+    assert _bits([a for a, _ in draws]) == _bits([b for _, b in draws])
+    assert mine.getstate() == theirs.getstate()
+
+
+@pytest.mark.parametrize("profile", ["mocap", "outdoor", "drift and latency"])
+def test_sensors_step_compiled_is_the_python_bit_for_bit(profile, monkeypatch):
+    """Two sensor components with the same parameters and seed, one stepping its Python and
+    one its twin, fed the same random truth: every measurement, drift, latency buffer and
+    generator state agree at every step (channels with and without noise, drift, latency)."""
+    from quadfdi.components.sensors import MOCAP, OUTDOOR, Sensors
+
+    drifting = dataclasses.replace(
+        OUTDOOR, latency=2, latency_pos=(0, 3, 1), seed=5, scale=2.0, bias_pos=(0.1, -0.2, 0.0),
+        drift_sigma_eta=(0.01, 0.0, 0.02), drift_sigma_vel=(0.1, 0.1, 0.1),
+        drift_tau_eta=(1.0, 1.0, 0.5), drift_tau_vel=(2.0, 2.0, 2.0),
+        sigma_pos=(0.0, 0.01, 0.0))
+    params = {"mocap": MOCAP, "outdoor": OUTDOOR, "drift and latency": drifting}[profile]
+    twin, python = Sensors(params), Sensors(params)
+    rng = random.Random(profile)
+    for k in range(2000):
+        truth = [rng.uniform(-2.0, 2.0) for _ in range(12)]
+        for s in (twin, python):
+            s.u[:12] = truth
+        monkeypatch.setattr(compiled, "NATIVE", True)
+        twin.step(k * 0.001, 0.001)
+        monkeypatch.setattr(compiled, "NATIVE", False)
+        python.step(k * 0.001, 0.001)
+        assert _bits(twin.y + twin.drift) == _bits(python.y + python.drift), k
+    assert twin.get_state() == python.get_state()
+    if profile == "drift and latency":
+        assert any(twin.drift) and twin._latency[4] == 5
