@@ -421,6 +421,121 @@ static PyObject *detector_observe(PyObject *self, PyObject *args)
 }
 
 
+/* ---- the detector's moving windows and bounds (detector.py: FaultDetector._decide) ---------- */
+
+static PyObject *str_buf, *str_pos, *str_total, *str_n;
+
+/* decision.Window.push(value): the ring buffer and running sum of a Window object, its
+   attributes read and written as the Python method does; *mean = the new mean */
+static int window_push(PyObject *w, PyObject *value, double v, double *mean)
+{
+    PyObject *buf = PyObject_GetAttr(w, str_buf);
+    PyObject *pos_o = PyObject_GetAttr(w, str_pos);
+    PyObject *n_o = PyObject_GetAttr(w, str_n);
+    PyObject *total_o = PyObject_GetAttr(w, str_total);
+    int rc = -1;
+    if (buf == NULL || pos_o == NULL || n_o == NULL || total_o == NULL) goto done;
+    Py_ssize_t pos = PyLong_AsSsize_t(pos_o), n = PyLong_AsSsize_t(n_o);
+    double total = PyFloat_AsDouble(total_o);
+    if (PyErr_Occurred()) goto done;
+    if (!PyList_Check(buf) || n < 1 || pos < 0 || pos >= PyList_Size(buf)) {
+        PyErr_SetString(PyExc_ValueError, "detector_bounds: not a decision.Window");
+        goto done;
+    }
+    double old = PyFloat_AsDouble(PyList_GetItem(buf, pos));
+    if (old == -1.0 && PyErr_Occurred()) goto done;
+    Py_INCREF(value);
+    PyList_SetItem(buf, pos, value); /* steals the reference */
+    PyObject *new_pos = PyLong_FromSsize_t((pos + 1) % n);
+    if (new_pos == NULL) goto done;
+    int bad = PyObject_SetAttr(w, str_pos, new_pos);
+    Py_DECREF(new_pos);
+    if (bad) goto done;
+    total += v - old;
+    PyObject *new_total = PyFloat_FromDouble(total);
+    if (new_total == NULL) goto done;
+    bad = PyObject_SetAttr(w, str_total, new_total);
+    Py_DECREF(new_total);
+    if (bad) goto done;
+    *mean = total / (double)n;
+    rc = 0;
+done:
+    Py_XDECREF(buf);
+    Py_XDECREF(pos_o);
+    Py_XDECREF(n_o);
+    Py_XDECREF(total_o);
+    return rc;
+}
+
+/* the bounds of eqs. (38)-(39) for the monitored residues, Flag1 (its window over "inside")
+   and Flag2 (the estimates' windows): (upper, lower, flag1, alpha_ma, flag2) */
+static PyObject *detector_bounds(PyObject *self, PyObject *args)
+{
+    PyObject *r, *wr, *wd, *k_obj, *f1, *alpha, *wa;
+    double threshold1, threshold2;
+    if (!PyArg_ParseTuple(args, "O!O!O!OOdO!O!d", &PyList_Type, &r, &PyList_Type, &wr,
+                          &PyList_Type, &wd, &k_obj, &f1, &threshold1, &PyList_Type, &alpha,
+                          &PyList_Type, &wa, &threshold2))
+        return NULL;
+    Py_ssize_t n_mon = PyList_Size(wr);
+    double k[12 * 7];
+    if (n_mon > 12 || PyList_Size(wd) != n_mon || PyList_Size(r) < 12 || PyList_Size(alpha) < 4
+        || PyList_Size(wa) < 4) {
+        PyErr_SetString(PyExc_ValueError, "detector_bounds: 12 residues, up to 12 monitored "
+                        "with two windows each, 4 estimates with a window each");
+        return NULL;
+    }
+    if (read_doubles(k_obj, 0, 7 * n_mon, k, "detector_bounds: bounds")) return NULL;
+    double upper[12] = {0}, lower[12] = {0};
+    long inside = 1;
+    for (Py_ssize_t m = 0; m < n_mon; m++) {
+        const double *km = k + 7 * m;
+        Py_ssize_t i = (Py_ssize_t)km[0];
+        if (i < 0 || i > 11) {
+            PyErr_SetString(PyExc_ValueError, "detector_bounds: a residue index beyond 12");
+            return NULL;
+        }
+        PyObject *ri_obj = PyList_GetItem(r, i);
+        double ri = PyFloat_AsDouble(ri_obj), mean, dev;
+        if (ri == -1.0 && PyErr_Occurred()) return NULL;
+        if (window_push(PyList_GetItem(wr, m), ri_obj, ri, &mean)) return NULL;
+        double d = ri - mean;
+        PyObject *d_obj = PyFloat_FromDouble(d);
+        if (d_obj == NULL) return NULL;
+        int bad = window_push(PyList_GetItem(wd, m), d_obj, d, &dev);
+        Py_DECREF(d_obj);
+        if (bad) return NULL;
+        double up = upper[i] = km[1] * mean + km[2] * dev + km[5];
+        double lo = lower[i] = km[3] * mean + km[4] * dev - km[6];
+        if (!(lo <= ri && ri <= up)) inside = 0;
+    }
+    PyObject *inside_obj = PyLong_FromLong(inside);
+    if (inside_obj == NULL) return NULL;
+    double f1_mean, ma[4];
+    int bad = window_push(f1, inside_obj, (double)inside, &f1_mean);
+    Py_DECREF(inside_obj);
+    if (bad) return NULL;
+    for (Py_ssize_t j = 0; j < 4; j++) {
+        PyObject *a_obj = PyList_GetItem(alpha, j);
+        double a = PyFloat_AsDouble(a_obj);
+        if (a == -1.0 && PyErr_Occurred()) return NULL;
+        if (window_push(PyList_GetItem(wa, j), a_obj, a, &ma[j])) return NULL;
+    }
+    double top = ma[0]; /* Python's max(): the first of the largest */
+    for (int j = 1; j < 4; j++)
+        if (ma[j] > top) top = ma[j];
+    PyObject *up_list = new_list(upper, 12), *lo_list = new_list(lower, 12);
+    PyObject *ma_list = new_list(ma, 4);
+    if (up_list == NULL || lo_list == NULL || ma_list == NULL) {
+        Py_XDECREF(up_list);
+        Py_XDECREF(lo_list);
+        Py_XDECREF(ma_list);
+        return NULL;
+    }
+    return Py_BuildValue("(NNiNi)", up_list, lo_list, f1_mean >= threshold1 ? 1 : 0, ma_list,
+                         top > threshold2 ? 0 : 1);
+}
+
 /* ---- the sensors (sensors.py: Sensors.step) ------------------------------------------------ */
 
 static PyObject *str_gauss_next, *str_random;
@@ -554,6 +669,11 @@ static PyMethodDef METHODS[] = {
      "detector_observe(x, cmds, F, alpha, xh1, xh2, dt, constants, L, Xi) -> (F, r, xh1, xh2, "
      "alpha): FaultDetector.step's observers and estimates compiled, bit for bit the same "
      "(constants: detector.native_constants, L and Xi: detector.native_rows)."},
+    {"detector_bounds", detector_bounds, METH_VARARGS,
+     "detector_bounds(r, windows_r, windows_d, bounds, window_f1, threshold1, alpha, "
+     "windows_a, threshold2) -> (upper, lower, flag1, alpha_ma, flag2): FaultDetector._decide's "
+     "windows and bounds compiled, bit for bit the same (the Window objects changed in place; "
+     "bounds: detector.native_bounds)."},
     {"sensors_step", sensors_step, METH_VARARGS,
      "sensors_step(u, y, drift, history, rngs, drift_sigma, a, drift_k, sigma, bias): "
      "Sensors.step's channel loop compiled, bit for bit the same (y, drift, history changed "
@@ -570,6 +690,12 @@ PyMODINIT_FUNC PyInit__native(void)
 {
     str_gauss_next = PyUnicode_InternFromString("gauss_next");
     str_random = PyUnicode_InternFromString("random");
-    if (str_gauss_next == NULL || str_random == NULL) return NULL;
+    str_buf = PyUnicode_InternFromString("buf");
+    str_pos = PyUnicode_InternFromString("pos");
+    str_total = PyUnicode_InternFromString("total");
+    str_n = PyUnicode_InternFromString("n");
+    if (str_gauss_next == NULL || str_random == NULL || str_buf == NULL || str_pos == NULL
+        || str_total == NULL || str_n == NULL)
+        return NULL;
     return PyModule_Create(&MODULE);
 }

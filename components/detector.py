@@ -281,6 +281,13 @@ def native_rows(rows) -> tuple:
     return tuple(flat)
 
 
+def native_bounds(monitored, p: "DetectorParams", k3u, k3l) -> tuple:
+    """The bounds' gains of eqs. (38)-(39) for the compiled windows: per monitored residue its
+    index, K_u1, K_u2, K_l1, K_l2 and the noise floors k3u, k3l."""
+    return tuple(float(v) for i in monitored
+                 for v in (i, p.K_u1[i], p.K_u2[i], p.K_l1[i], p.K_l2[i], k3u[i], k3l[i]))
+
+
 class FaultDetector(Component):
     """See the module docstring. Inputs at t (state, commands) update the observers to t + dt."""
 
@@ -314,6 +321,7 @@ class FaultDetector(Component):
         self._K3l = [max(k, f) for k, f in zip(p.K_l3, floor)]
         self._flat = native_constants(p, self.c, self._rotor_k)
         self._L_flat, self._Xi_flat = native_rows(self._L_rows), native_rows(self._Xi_rows)
+        self._bounds_flat = native_bounds(self._mon, p, self._K3u, self._K3l)
         self._dt = None
         self.reset()
 
@@ -444,6 +452,23 @@ class FaultDetector(Component):
     def _decide(self, dt: float, r: list) -> None:
         p = self.params
         w = self._windows
+        if compiled.NATIVE:  # the same windows and bounds in C (components/_native.c)
+            upper, lower, self.flag1, alpha_ma, self.flag2 = compiled.twins.detector_bounds(
+                r, w["r"], w["d"], self._bounds_flat, w["f1"], p.threshold1, self.alpha,
+                w["a"], p.threshold2)
+        else:
+            upper, lower, alpha_ma = self._bounds(p, w, r)
+        self.fault, self.rotor, self.normal_time, cleared = decide(
+            self.fault, self.rotor, self.normal_time, self.flag1, self.flag2, self.alpha, dt,
+            p.pullback, p.isolation_threshold, p.isolation_margin)
+        if cleared:
+            w["f1"] = Window(w["f1"].n, 1.0)  # "reset Flag1 = Flag2 = 1"
+        self.y = (r + upper + lower + list(self.alpha) + alpha_ma
+                  + [self.flag1, self.flag2, self.fault, self.rotor])
+
+    def _bounds(self, p, w, r) -> tuple:
+        """The adaptive bounds (eqs. 38-39) of the monitored residues, Flag1 and Flag2:
+        ``(upper, lower, alpha_ma)``, the flags set."""
         upper = [0.0] * 12
         lower = [0.0] * 12
         inside = 1
@@ -460,13 +485,7 @@ class FaultDetector(Component):
         self.flag1 = 1 if w["f1"].push(inside) >= p.threshold1 else 0
         alpha_ma = [wa.push(a) for wa, a in zip(w["a"], self.alpha)]
         self.flag2 = 0 if max(alpha_ma) > p.threshold2 else 1
-        self.fault, self.rotor, self.normal_time, cleared = decide(
-            self.fault, self.rotor, self.normal_time, self.flag1, self.flag2, self.alpha, dt,
-            p.pullback, p.isolation_threshold, p.isolation_margin)
-        if cleared:
-            w["f1"] = Window(w["f1"].n, 1.0)  # "reset Flag1 = Flag2 = 1"
-        self.y = (r + upper + lower + list(self.alpha) + alpha_ma
-                  + [self.flag1, self.flag2, self.fault, self.rotor])
+        return upper, lower, alpha_ma
 
     def get_state(self) -> dict:
         w = self._windows

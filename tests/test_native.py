@@ -181,3 +181,29 @@ def test_sensors_step_compiled_is_the_python_bit_for_bit(profile, monkeypatch):
     assert twin.get_state() == python.get_state()
     if profile == "drift and latency":
         assert any(twin.drift) and twin._latency[4] == 5
+
+
+@pytest.mark.parametrize("name", list(DETECTORS))
+def test_a_detector_stepping_its_twins_is_the_python_bit_for_bit(name, monkeypatch):
+    """Two detectors fed the same random measurements and commands, one stepping its compiled
+    observers and windows and one its Python: every output (residues, bounds, estimates and
+    their averages, flags, decision, rotor) and the whole state, windows included, agree at
+    every step; the decision is taken on the way (Table 1, isolation, a clear)."""
+    twin, python = FaultDetector(DETECTORS[name]), FaultDetector(DETECTORS[name])
+    rng = random.Random(f"two {name}")
+    decided = set()
+    for k in range(3000):
+        u = list(twin.u)
+        for i in range(12):
+            u[i] = rng.gauss(0.0, 0.05 if k % 1000 < 700 else 0.6)
+        for i in range(DIN.thrust_cmd, DIN.thrust_cmd + 4):
+            u[i] = rng.uniform(1.0, 2.5) if k % 1000 < 700 else rng.uniform(-0.5, 6.5)
+        twin.u, python.u = list(u), list(u)
+        monkeypatch.setattr(compiled, "NATIVE", True)
+        twin.step(k * 0.001, 0.001)
+        monkeypatch.setattr(compiled, "NATIVE", False)
+        python.step(k * 0.001, 0.001)
+        assert _bits(twin.y) == _bits(python.y), k
+        decided.add((twin.y[-2], twin.y[-1] != 0))
+    assert twin.get_state() == python.get_state()
+    assert (1, True) in decided and (0, False) in decided
