@@ -33,7 +33,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from .airframe import HUMMINGBIRD, ModelParams, motor_lag, state_vars
+from .airframe import HUMMINGBIRD, ModelParams, state_vars
 from .allocation import (allocate2, allocate3, allocate4, allocate4_lowering, allocate_a,
                          inverse_mixers, pair_axes)
 from .errors import ParameterError
@@ -236,9 +236,35 @@ class Controller(Component):
         self.att_ref = None  # the rate-limited desired roll and pitch (rad) once stepping
         self._att_next = None
         self._dt = 0.0
+        self._per_dt = (None, None)  # (dt, its constants: _step_constants)
         p = self.params
         self.y = [p.mass * p.g / 4.0] * 4 + [0, 0.0, 0.0, 0.0]  # hover until the first step
         self.motors = [p.mass * p.g / 4.0] * 4  # the rotors' thrusts as the motor model has them, N
+
+    def _step_constants(self, dt: float) -> tuple:
+        """What a step of ``dt`` takes that does not change from step to step, computed once
+        per step size (the same expressions as written out where they are used): the low-pass
+        gains 1 - exp(-dt / tau) of the rate, reference-acceleration, velocity and position
+        filters and of the give-up estimate (None where that filter is off), the motor model's
+        exp(-dt / tau_up) and exp(-dt / tau_down) (None: no lag), and the integrators'
+        limits."""
+        cached_dt, constants = self._per_dt
+        if cached_dt == dt:
+            return constants
+        p = self.params
+
+        def gain(tau: float):
+            return 1.0 - math.exp(-dt / tau) if tau > 0.0 else None
+
+        lims = (p.int_max_pos / max(p.ki_xy, 1e-12), p.int_max_pos / max(p.ki_xy, 1e-12),
+                p.int_max_pos / max(p.ki_z, 1e-12), p.int_max_att / max(p.ki_att, 1e-12),
+                p.int_max_att / max(p.ki_att, 1e-12), p.int_max_att / max(p.ki_yaw, 1e-12))
+        constants = (gain(p.rate_filter_tau), gain(p.acc_ref_tau), gain(p.vel_filter_tau),
+                     gain(p.pos_filter_tau), 1.0 if p.give_up_tau <= 0.0 else gain(p.give_up_tau),
+                     math.exp(-dt / p.tau_up) if p.tau_up > 0.0 else None,
+                     math.exp(-dt / p.tau_down) if p.tau_down > 0.0 else None, lims)
+        self._per_dt = (dt, constants)
+        return constants
 
     # --- outer loop -------------------------------------------------------------------------
     def _filter(self, dt: float) -> None:
@@ -246,35 +272,35 @@ class Controller(Component):
         velocity, and a complementary filter of the position (integrating that velocity, pulled
         towards the measured position with ``pos_filter_tau``); zero time constants pass the
         measurement through."""
-        p = self.params
         u = self.u
+        a_rate, a_acc, a_vel, a_pos = self._step_constants(dt)[:4]
         eta, etad = u[IN.eta:IN.eta + 3], u[IN.eta_dot:IN.eta_dot + 3]
         wm = list(body_rates(eta[0], eta[1], *etad))
-        if self.rates is None or p.rate_filter_tau <= 0.0:
+        if self.rates is None or a_rate is None:
             self.rates = [list(etad), wm]
         else:
-            a = 1.0 - math.exp(-dt / p.rate_filter_tau)
+            a = a_rate  # 1 - exp(-dt / rate_filter_tau)
             ef, wf = self.rates
             self.rates = [[v + a * (m - v) for v, m in zip(ef, etad)],
                           [v + a * (m - v) for v, m in zip(wf, wm)]]
         ar = u[IN.acc_ref:IN.acc_ref + 3]
-        if self.acc is None or p.acc_ref_tau <= 0.0:
+        if self.acc is None or a_acc is None:
             self.acc = list(ar)
         else:
-            a = 1.0 - math.exp(-dt / p.acc_ref_tau)
+            a = a_acc  # 1 - exp(-dt / acc_ref_tau)
             self.acc = [v + a * (m - v) for v, m in zip(self.acc, ar)]
         pm, vm = u[IN.pos:IN.pos + 3], u[IN.vel:IN.vel + 3]
         if self.est is None:
             self.est = [list(pm), list(vm)]
             return
         pf, vf = self.est
-        if p.vel_filter_tau > 0.0:
-            a = 1.0 - math.exp(-dt / p.vel_filter_tau)
+        if a_vel is not None:
+            a = a_vel  # 1 - exp(-dt / vel_filter_tau)
             vf = [v + a * (m - v) for v, m in zip(vf, vm)]
         else:
             vf = list(vm)
-        if p.pos_filter_tau > 0.0:
-            a = 1.0 - math.exp(-dt / p.pos_filter_tau)
+        if a_pos is not None:
+            a = a_pos  # 1 - exp(-dt / pos_filter_tau)
             pred = [x + dt * v for x, v in zip(pf, vf)]
             pf = [x + a * (m - x) for x, m in zip(pred, pm)]
         else:
@@ -340,22 +366,21 @@ class Controller(Component):
         # the isolated rotor is given up for good once its low-passed estimate says it is gone
         lost = self.mode - 4 if self.mode > 4 else self.mode
         self.held = lost
+        a_give_up, e_up, e_down, lims = self._step_constants(dt)[4:]
         if lost == 0:
             self.given_up, self.alpha_f = 0, 0.0
         else:
             alpha = min(max(self.u[IN.alpha_hat + lost - 1], 0.0), 1.0)
-            a = 1.0 if p.give_up_tau <= 0.0 else 1.0 - math.exp(-dt / p.give_up_tau)
-            self.alpha_f += a * (alpha - self.alpha_f)
+            self.alpha_f += a_give_up * (alpha - self.alpha_f)
             if self.alpha_f >= p.give_up:
                 self.given_up = lost
-        lims = (p.int_max_pos / max(p.ki_xy, 1e-12), p.int_max_pos / max(p.ki_xy, 1e-12),
-                p.int_max_pos / max(p.ki_z, 1e-12), p.int_max_att / max(p.ki_att, 1e-12),
-                p.int_max_att / max(p.ki_att, 1e-12), p.int_max_att / max(p.ki_yaw, 1e-12))
         self.integ = [_clip(v + e * dt, lim) for v, e, lim in zip(self.integ, self._err, lims)]
-        # the motor model: each rotor's thrust follows its command, held over the step
-        y = self.y
-        self.motors = [motor_lag(f, y[OUT.thrust_cmd + i], p.tau_up, p.tau_down, dt)
-                       for i, f in enumerate(self.motors)]
+        # the motor model (airframe.motor_lag): each rotor's thrust follows its command, held
+        # over the step, with exp(-dt / tau) of the step size
+        cmds = self.y[OUT.thrust_cmd:OUT.thrust_cmd + 4]
+        self.motors = [(cmd if e_up is None else cmd + (f - cmd) * e_up) if cmd > f else
+                       (cmd if e_down is None else cmd + (f - cmd) * e_down)
+                       for f, cmd in zip(self.motors, cmds)]
 
     def update_outputs(self) -> None:
         p = self.params
