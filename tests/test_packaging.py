@@ -56,9 +56,9 @@ def installed(tmp_path_factory):
 def test_the_wheel_installs_its_code_and_data_and_nothing_points_at_the_checkout(installed):
     venv, work, env, _ = installed
     out = _run([str(venv / "bin" / "python"), "-c", "import json, quadfdi.components, "
-                "quadfdi.components.plant as c, quadfdi.orchestrator.paths as p; "
+                "quadfdi.components.compiled as c, quadfdi.orchestrator.paths as p; "
                 "print(json.dumps([quadfdi.components.__file__, str(p.SYSTEM_DIR), "
-                "p.shipped(p.SCENARIO_DIR), c.NATIVE]))"], cwd=work, env=env)
+                "p.shipped(p.SCENARIO_DIR), c.NATIVE and c.GAUSS_AGREES]))"], cwd=work, env=env)
     module, system, scenarios, native = json.loads(out.stdout)
     assert Path(module).is_relative_to(venv) and Path(system).is_relative_to(venv)
     assert native  # the wheel carries the components' compiled twins (components/_native.c)
