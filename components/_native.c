@@ -4,7 +4,10 @@
  * plant_advance is plant.py's advance (one communication step: RK4 on eq. (31), the motors'
  * first-order lag solved exactly at the stage times); detector_observe is the arithmetic of
  * detector.py's FaultDetector.step: the model thrust through the motor lag, observer 1 (eq. 33),
- * observer 2 (eq. 40) and the estimates' update (eq. 42). Each is written out in C operation
+ * observer 2 (eq. 40) and the estimates' update (eq. 42); detector_bounds its moving windows
+ * and the adaptive bounds of eqs. (38)-(39) with Flag1 and Flag2 (FaultDetector._bounds);
+ * sensors_step the channel loop of sensors.py's Sensors.step, with CPython's random.gauss
+ * (gauss). Each is written out in C operation
  * for operation: the same IEEE additions and products in the same order, libm's sin, cos, exp,
  * sqrt and pow (the ones Python calls), no contraction into fused multiply-adds and no
  * compiler's own math (built with -ffp-contract=off -fno-builtin). They return the very same

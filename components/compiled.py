@@ -11,6 +11,8 @@ even where the twins are built (to measure them, or to rule them out).
 * ``plant_advance``: :func:`.plant.advance`;
 * ``detector_observe``: the observers and estimates of :meth:`.detector.FaultDetector.step`
   (eqs. 33, 40-42), without the command delay and the decision;
+* ``detector_bounds``: the moving windows and adaptive bounds of eqs. (38)-(39), Flag1 and
+  Flag2 (:meth:`.detector.FaultDetector._bounds`), on the :class:`.decision.Window` objects;
 * ``sensors_step``: the channel loop of :meth:`.sensors.Sensors.step` (latency buffers, bias
   drift, white noise), with CPython's ``random.Random.gauss`` written out in C on each
   generator's own ``random()``. Python's ``random`` module is part of the interpreter, not of
