@@ -36,7 +36,8 @@ static double py_max(double a, double b) { return b > a ? b : a; }
 static double py_square(double x) { return pow(x < 0.0 ? -x : x, 2.0); }
 static double py_min(double a, double b) { return b < a ? b : a; }
 
-/* the body's and the motors' constants, plant.PlantConstants flattened (Plant._native) */
+/* the body's and the motors' constants: plant.PlantConstants as compiled.plant_constants
+   flattens them */
 typedef struct {
     double inv_m, jx, jy, jz, l_w, l_l, mu, drag_x, drag_y, drag_z, drag_p, drag_q, drag_r, g,
         ip_kf;
@@ -185,7 +186,8 @@ static PyObject *plant_advance(PyObject *self, PyObject *args)
             k_full[i] = k_half[i] * k_half[i];
         }
         double fe0[4], fe1[4], fe2[4], h0, h1, h2;
-        if (stage(f, fcmd, ONES, eff, yaw_k, fe0, &h0) || stage(f, fcmd, k_half, eff, yaw_k, fe1, &h1)
+        if (stage(f, fcmd, ONES, eff, yaw_k, fe0, &h0)
+            || stage(f, fcmd, k_half, eff, yaw_k, fe1, &h1)
             || stage(f, fcmd, k_full, eff, yaw_k, fe2, &h2)) {
             PyErr_SetString(PyExc_ValueError, "math domain error");
             return NULL;
@@ -224,8 +226,9 @@ static PyObject *plant_advance(PyObject *self, PyObject *args)
 /* ---- the fault detector's observers (detector.py: FaultDetector.step without the command
    delay and the decision) ------------------------------------------------------------------ */
 
-#define N_DETECTOR_CONSTANTS 33 /* detector_constants(): body 15, f_max, tau_up, tau_down,
-                                   w_translation, rho_alpha, f_norm, rotor_k 4 x 3 */
+/* compiled.detector_constants(): body 15, f_max, tau_up, tau_down, w_translation, rho_alpha,
+   f_norm, rotor_k 4 x 3 */
+#define N_DETECTOR_CONSTANTS 33
 #define MAX_SPARSE 144
 
 typedef struct {
@@ -235,7 +238,7 @@ typedef struct {
     double val[MAX_SPARSE];
 } Sparse;
 
-/* a detector_rows() table: n_rows, then per row i, count, (j, v) * count */
+/* a compiled.sparse_rows() table: n_rows, then per row i, count, (j, v) * count */
 static int read_sparse(PyObject *obj, Sparse *m, const char *what)
 {
     double buf[1 + 12 * 2 + MAX_SPARSE * 2];
@@ -264,7 +267,7 @@ static int read_sparse(PyObject *obj, Sparse *m, const char *what)
     }
     return 0;
 bad:
-    PyErr_Format(PyExc_ValueError, "%s: not a table of detector_rows()", what);
+    PyErr_Format(PyExc_ValueError, "%s: not a table of compiled.sparse_rows()", what);
     return -1;
 }
 
@@ -667,16 +670,16 @@ static PyObject *sensors_step(PyObject *self, PyObject *args)
 static PyMethodDef METHODS[] = {
     {"plant_advance", plant_advance, METH_VARARGS,
      "plant_advance(s, f, u, dt, constants, (i_cmd, i_alpha, i_wf, i_wm)) -> (s, f): "
-     "plant.advance compiled, bit for bit the same (constants: plant.native_constants)."},
+     "plant.advance compiled, bit for bit the same (constants: compiled.plant_constants)."},
     {"detector_observe", detector_observe, METH_VARARGS,
      "detector_observe(x, cmds, F, alpha, xh1, xh2, dt, constants, L, Xi) -> (F, r, xh1, xh2, "
      "alpha): FaultDetector.step's observers and estimates compiled, bit for bit the same "
-     "(constants: detector.native_constants, L and Xi: detector.native_rows)."},
+     "(constants: compiled.detector_constants, L and Xi: compiled.sparse_rows)."},
     {"detector_bounds", detector_bounds, METH_VARARGS,
      "detector_bounds(r, windows_r, windows_d, bounds, window_f1, threshold1, alpha, "
      "windows_a, threshold2) -> (upper, lower, flag1, alpha_ma, flag2): FaultDetector._decide's "
      "windows and bounds compiled, bit for bit the same (the Window objects changed in place; "
-     "bounds: detector.native_bounds)."},
+     "bounds: compiled.bounds_gains)."},
     {"sensors_step", sensors_step, METH_VARARGS,
      "sensors_step(u, y, drift, history, rngs, drift_sigma, a, drift_k, sigma, bias): "
      "Sensors.step's channel loop compiled, bit for bit the same (y, drift, history changed "

@@ -33,6 +33,43 @@ except ImportError:  # built without a C compiler, or another platform's FMU
 NATIVE = twins is not None and os.environ.get("QUADFDI_NATIVE", "1") != "0"
 
 
+# --- what the twins take: each component's constants flattened once, at its construction --------
+def plant_constants(pc) -> tuple:
+    """``plant_advance``'s constants from :class:`.plant.PlantConstants` ``pc``: the body's 15
+    constants, then f_max, tau_up, tau_down, lag (1.0 / 0.0), n_substeps."""
+    m = pc.motors
+    return (*pc.body, m.f_max, m.tau_up, m.tau_down, 1.0 if m.lag else 0.0,
+            float(m.n_substeps))
+
+
+def detector_constants(p, c, rotor_k) -> tuple:
+    """``detector_observe``'s constants from the detector's parameters ``p``, its model's
+    :class:`.rigidbody.BodyConstants` ``c`` and the rotors' (roll, pitch, yaw) torque factors:
+    the 15 body constants, f_max, tau_up, tau_down, w_translation, rho_alpha, f_norm, then the
+    four rotors' factors."""
+    return (*c, p.f_max, p.tau_up, p.tau_down, p.w_translation, p.rho_alpha, p.f_norm,
+            *(k for rotor in rotor_k for k in rotor))
+
+
+def sparse_rows(rows) -> tuple:
+    """A matrix's rows as the detector keeps them (``(row, ((col, value), ...))`` each) for
+    ``detector_observe``: the number of rows, then per row its index, its number of entries and
+    (column, value) for each."""
+    flat = [float(len(rows))]
+    for i, row in rows:
+        flat += [float(i), float(len(row))]
+        for j, v in row:
+            flat += [float(j), v]
+    return tuple(flat)
+
+
+def bounds_gains(monitored, p, k3u, k3l) -> tuple:
+    """``detector_bounds``' gains of eqs. (38)-(39): per monitored residue its index, K_u1,
+    K_u2, K_l1, K_l2 and the noise floors k3u, k3l."""
+    return tuple(float(v) for i in monitored
+                 for v in (i, p.K_u1[i], p.K_u2[i], p.K_l1[i], p.K_l2[i], k3u[i], k3l[i]))
+
+
 def _gauss_agrees() -> bool:
     """The twin's Gaussian draws and generator state against this interpreter's
     ``random.Random.gauss(0.0, 1.0)``, bit for bit."""

@@ -262,32 +262,6 @@ def _rows(triples) -> tuple:
     return tuple((i, tuple(r)) for i, r in rows.items())
 
 
-def native_constants(p: "DetectorParams", c: BodyConstants, rotor_k) -> tuple:
-    """What the compiled observers (:mod:`.compiled`, ``detector_observe``) take: the model's
-    15 body constants, f_max, tau_up, tau_down, w_translation, rho_alpha, f_norm, then the four
-    rotors' (roll, pitch, yaw) torque factors."""
-    return (*c, p.f_max, p.tau_up, p.tau_down, p.w_translation, p.rho_alpha, p.f_norm,
-            *(k for rotor in rotor_k for k in rotor))
-
-
-def native_rows(rows) -> tuple:
-    """:func:`_rows` flattened for the compiled observers: the number of rows, then per row
-    its index, its number of entries and (column, value) for each."""
-    flat = [float(len(rows))]
-    for i, row in rows:
-        flat += [float(i), float(len(row))]
-        for j, v in row:
-            flat += [float(j), v]
-    return tuple(flat)
-
-
-def native_bounds(monitored, p: "DetectorParams", k3u, k3l) -> tuple:
-    """The bounds' gains of eqs. (38)-(39) for the compiled windows: per monitored residue its
-    index, K_u1, K_u2, K_l1, K_l2 and the noise floors k3u, k3l."""
-    return tuple(float(v) for i in monitored
-                 for v in (i, p.K_u1[i], p.K_u2[i], p.K_l1[i], p.K_l2[i], k3u[i], k3l[i]))
-
-
 class FaultDetector(Component):
     """See the module docstring. Inputs at t (state, commands) update the observers to t + dt."""
 
@@ -319,9 +293,11 @@ class FaultDetector(Component):
         floor = [p.k_noise * sd for sd in residue_sigmas(p)]
         self._K3u = [max(k, f) for k, f in zip(p.K_u3, floor)]
         self._K3l = [max(k, f) for k, f in zip(p.K_l3, floor)]
-        self._flat = native_constants(p, self.c, self._rotor_k)
-        self._L_flat, self._Xi_flat = native_rows(self._L_rows), native_rows(self._Xi_rows)
-        self._bounds_flat = native_bounds(self._mon, p, self._K3u, self._K3l)
+        # what the compiled twins take (compiled.py)
+        self._flat = compiled.detector_constants(p, self.c, self._rotor_k)
+        self._L_flat, self._Xi_flat = (compiled.sparse_rows(self._L_rows),
+                                       compiled.sparse_rows(self._Xi_rows))
+        self._bounds_flat = compiled.bounds_gains(self._mon, p, self._K3u, self._K3l)
         self._dt = None
         self.reset()
 

@@ -177,14 +177,6 @@ def outputs(s, f, u, pc: PlantConstants) -> list:
     return [*s, *thrust, *speed, *omega]
 
 
-def native_constants(pc: PlantConstants) -> tuple:
-    """``pc`` flattened for the compiled :func:`advance` (``components/_native.c``): the body's
-    15 constants, then f_max, tau_up, tau_down, lag (1.0 / 0.0), n_substeps."""
-    m = pc.motors
-    return (*pc.body, m.f_max, m.tau_up, m.tau_down, 1.0 if m.lag else 0.0,
-            float(m.n_substeps))
-
-
 _OFFSETS = (_CMD, _ALPHA, _WF, _WM)
 
 
@@ -224,7 +216,7 @@ class Plant(Component):
     def __init__(self, params: PlantParams | None = None):
         super().__init__(params)
         self.c = constants(self.params)
-        self._flat = native_constants(self.c)
+        self._flat = compiled.plant_constants(self.c)
         self.x = [0.0] * 12
         self.f = [0.0] * 4
         self.reset()
