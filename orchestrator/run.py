@@ -175,8 +175,8 @@ def run_scenario(path: str | Path, engine: str = "inprocess", out: str | Path | 
         return _finish(path, out, plots, scenario, result, master, engine, method, summary,
                        signals, recorder, stream, quadrotor, waypoints, helper)
     finally:
-        if stream is not None:
-            with contextlib.suppress(OutputFolderError):  # an error on the way out is raised
+        if stream is not None:  # closed by _finish, unless it did not get there
+            with contextlib.suppress(OutputFolderError):  # the error that stopped it is raised
                 stream.close()
         if helper is not None:
             helper.close()

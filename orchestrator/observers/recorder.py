@@ -8,8 +8,8 @@ from typing import Iterable, Iterator, Sequence
 from ..errors import folder_errors
 from ..master import Observer, RunInfo, RunResult
 
-__all__ = ["Recorder", "CsvStream", "write_csv", "csv_header", "write_rows", "arrow_rows",
-           "write_table", "CHUNK_ROWS"]
+__all__ = ["Recorder", "CsvStream", "write_csv", "csv_header", "arrow_rows", "write_table",
+           "CHUNK_ROWS"]
 
 
 class Recorder(Observer):
@@ -141,13 +141,12 @@ class Recorder(Observer):
             return None
         return _typed(a, self.types[self.names.index(name)])
 
-    def columns(self, start: int = 0, stop: int | None = None) -> Iterator:
-        """Each recorded column as a numpy array (see :meth:`array`), in ``names`` order; rows
-        ``start`` to ``stop`` (excluded; default all)."""
-        stop = self._n if stop is None else stop
+    def columns(self) -> Iterator:
+        """Each recorded column as a numpy array (see :meth:`array`), in ``names`` order."""
+        n = self._n
         for block in self._blocks:
             for j in range(block.shape[1]):
-                yield block[start:stop, j]
+                yield block[:n, j]
 
     def rows(self) -> Iterable[list]:
         """Each recorded row: time, then the values in ``names`` order (as :meth:`column`)."""
@@ -182,7 +181,7 @@ def write_csv(recorder: Recorder, path: str | Path) -> Path:
     path = Path(path)
     with pa.OSFile(str(path), "wb") as sink:
         sink.write(csv_header(recorder))
-        write_rows(recorder, sink, 0, len(recorder))
+        write_table(arrow_rows(recorder, 0, len(recorder)), sink)
     return path
 
 
@@ -190,12 +189,6 @@ def csv_header(recorder: Recorder) -> bytes:
     """The first line of :func:`write_csv`'s file: ``time`` and the recorded names."""
     return (",".join(["time", *(_quoted(name) if "," in name or '"' in name else name
                                 for name in recorder.names)]) + "\n").encode("utf-8")
-
-
-def write_rows(recorder: Recorder, sink, start: int, stop: int) -> None:
-    """Append recorded rows ``start`` to ``stop`` (excluded) to ``sink`` (a pyarrow output
-    stream) as lines of :func:`write_csv`'s file."""
-    write_table(arrow_rows(recorder, start, stop), sink)
 
 
 def arrow_rows(recorder: Recorder, start: int, stop: int):
@@ -241,10 +234,10 @@ class CsvStream(Observer):
     (:func:`write_table`, 70-80 ms), so on a second core the file is written while the master
     steps; ``finish`` hands over the rest and :meth:`close` waits for the thread and closes the
     file. (Converting in the writer thread too made the master wait for the lock at every
-    column: 2-3 % of a run's stepping.) The file is the bytes :func:`write_csv` writes after the run. A filesystem
-    error (the folder cannot be written, the disk is full) is an :class:`OutputFolderError`,
-    raised by ``start`` if the file cannot be created and by :meth:`close` if a write failed
-    (the run is not stopped by it)."""
+    column: 2-3 % of a run's stepping.) The file is the bytes :func:`write_csv` writes after
+    the run. A filesystem error (the folder cannot be written, the disk is full) is an
+    :class:`OutputFolderError`, raised by ``start`` if the file cannot be created and by
+    :meth:`close` if a write failed (the run is not stopped by it)."""
 
     def __init__(self, recorder: Recorder, path: str | Path, chunk_rows: int = CHUNK_ROWS):
         if not isinstance(chunk_rows, int) or chunk_rows < 1:
