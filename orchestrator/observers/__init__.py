@@ -20,5 +20,5 @@ from .signals import SignalSummary
 from .summary import Summary, fault_intervals, fault_of, gust_intervals, write_summary
 
 __all__ = ["Progress", "ProgressBar", "Recorder", "CsvStream", "write_csv", "VehicleLost",
-           "STATE_OUTPUTS", "Summary", "SignalSummary", "write_summary", "fault_of", "fault_intervals",
-           "gust_intervals"]
+           "STATE_OUTPUTS", "Summary", "SignalSummary", "write_summary", "fault_of",
+           "fault_intervals", "gust_intervals"]
