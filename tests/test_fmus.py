@@ -156,6 +156,26 @@ def test_fmu_runs_its_own_copy_not_the_hosts(unzipped):
         sys.modules["quadfdi.components.plant"].Plant
 
 
+def test_the_fmus_step_with_the_compiled_twins_they_ship(fmus, unzipped):
+    """Where the installation built the components' compiled twins, every FMU ships them in
+    its components copy, and an FMU's own copy steps with them (the same doubles as its
+    Python: tests/test_native.py), without anything from the host's package."""
+    from quadfdi.components import compiled
+
+    if compiled.twins is None:
+        pytest.skip("the package was built without its compiled twins (no C compiler)")
+    for name in FMU_NAMES:
+        with zipfile.ZipFile(fmus[name]) as zf:
+            package = json.loads(zf.read("resources/quadfdi_fmu.json"))["components"]
+            assert f"resources/{package}/{Path(compiled.twins.__file__).name}" in zf.namelist()
+    run(unzipped["sensors"], {}, {}, 1, fmu_cases.DT)
+    package = sys.modules["quadfdi_sensors"].QuadfdiSensors.components_package
+    theirs = sys.modules[f"{package}.compiled"]
+    assert theirs is not compiled and theirs.twins is not compiled.twins
+    assert Path(theirs.twins.__file__).parent.parent.name == "resources"
+    assert theirs.NATIVE == compiled.NATIVE and theirs.GAUSS_AGREES
+
+
 def test_two_plant_instances_run_independently(unzipped):
     params_a = {"m_body": 0.6, "pos0[3]": -1.0}
     params_b = {"m_body": 0.8, "pos0[3]": -3.0, "n_substeps": 3}
