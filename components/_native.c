@@ -361,18 +361,17 @@ static PyObject *detector_observe(PyObject *self, PyObject *args)
             fmean[i] = cmd;
         }
     }
-    /* measured_terms(x) */
+    /* measured_terms(x), with body_z_axis's sines and cosines taken once (the Python takes
+       them twice; libm gives the same double for the same argument) */
     double bx[7];
     {
         double sp = sin(x[0]), cp = cos(x[0]);
-        double ct = cos(x[1]);
-        double tt = sin(x[1]) / ct;
-        double zsp = sin(x[0]), zcp = cos(x[0]), zst = sin(x[1]), zct = cos(x[1]);
-        double zss = sin(x[2]), zcs = cos(x[2]);
-        bx[0] = sp; bx[1] = cp; bx[2] = ct; bx[3] = tt;
-        bx[4] = zcs * zst * zcp + zss * zsp;
-        bx[5] = zss * zst * zcp - zcs * zsp;
-        bx[6] = zct * zcp;
+        double st = sin(x[1]), ct = cos(x[1]);
+        double ss = sin(x[2]), cs = cos(x[2]);
+        bx[0] = sp; bx[1] = cp; bx[2] = ct; bx[3] = st / ct;
+        bx[4] = cs * st * cp + ss * sp;
+        bx[5] = ss * st * cp - cs * sp;
+        bx[6] = ct * cp;
     }
     /* spin_momentum(fmean, c) */
     double h_rot = 0.0;
