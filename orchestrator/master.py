@@ -49,6 +49,7 @@ from dataclasses import dataclass
 from typing import Any, Iterable, Mapping, Sequence
 
 from .errors import QuadfdiError, SlaveError, TerminationRequested
+from .kernel import jacobi_kernel
 from .manipulator import ScenarioManipulator
 from .slaves.base import Slave
 
@@ -304,6 +305,19 @@ class Master:
             sequence = [(who, steppers[who], getters[who], by_source[who]) for who in self.order]
         else:
             cycle, phases = self._schedule(steppers, getters, setters)
+        # single-rate Jacobi over FMUs: the same FMI calls made in C (.kernel), while no
+        # override or bias stands on a connected input (one on an input nothing feeds is the
+        # slave's own value, set by the manipulator)
+        kernel = jacobi_kernel(slaves, *phases[0]) if not seidel and cycle == 1 else None
+        wired = [set() for _ in slaves]
+        for _, d, _, dst in self._groups:
+            wired[d].update(dst)
+
+        def fast_now():
+            return None if kernel is None or any(
+                i in wired[d] for d, m in enumerate(mods) for i in m) else kernel
+
+        fast = fast_now()
         observe = [ob.observe for ob in observers]
         for f in observe:
             reason = f(0, t0, outs)
@@ -322,11 +336,14 @@ class Master:
             t_next = (t0_ns + (k + 1) * ns) / 1e9
             try:
                 if k == next_ev:
+                    if kernel is not None:  # the slaves name the last step in their messages
+                        kernel.set_time((t0_ns + (k - 1) * ns) / 1e9 if k else None)
                     try:
                         manipulator.step_commencing(k, outs)
                     finally:
                         who = manipulator.last
                     next_ev = manipulator.next_step
+                    fast = fast_now()
                 if seidel:
                     h = t_next - t
                     for who, step, get, out_groups in sequence:
@@ -344,8 +361,19 @@ class Master:
                             if m:
                                 vals = modified(m, dst, vals)
                             setter(dst, vals)
+                elif fast is not None and (stopped := fast.step(t, t_next - t, outs)) is None:
+                    pass  # stepped, read and copied in C
                 else:
                     stepping, reading, copying = phases[k % cycle]
+                    if fast is not None:  # the kernel stopped: raise what the slave would
+                        fast.set_time(t)
+                        try:
+                            fast.failed(stopped, t, t_next - t)
+                        except TerminationRequested as e:
+                            if not e.step_completed:
+                                raise
+                            stop = stop or e  # finished below, after the slave that asked
+                            stepping = stepping[stopped[1] + 1:]
                     for who, step, n in stepping:
                         try:
                             step(t, (t_next if n == 1 else (t0_ns + (k + n) * ns) / 1e9) - t)

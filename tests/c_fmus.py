@@ -26,7 +26,14 @@ label, f
 ============ =========== ======================================================================
 
 An Integer input n < 0 makes fmi2DoStep return fmi2Error after logging
-``n = <n> is negative``.
+``n = <n> is negative``; an x outside [-1000, 1000] makes fmi2SetReal return fmi2Error after
+logging ``x = <x> is outside [-1000, 1000]``; with the Integer parameter ``fail_get_after`` > 0,
+reading an output after that many steps returns fmi2Error after logging ``outputs unavailable
+after <n> steps``.
+
+:func:`build_numeric_fmu` is the same model without the Boolean and String outputs (c, label):
+every output and every input it can be connected to is a Real, an Integer or an Enumeration,
+what the master's compiled step (orchestrator/_kernel.c) moves.
 """
 from __future__ import annotations
 
@@ -37,7 +44,7 @@ from pathlib import Path
 
 import fmpy
 
-__all__ = ["build_typed_fmu", "GUID"]
+__all__ = ["build_typed_fmu", "build_numeric_fmu", "GUID"]
 
 GUID = "{6d1a8c57-0b7e-4c1f-9a51-3f1d2e7c9b40}"
 
@@ -72,6 +79,7 @@ MODEL_DESCRIPTION = f"""<?xml version="1.0" encoding="UTF-8"?>
     <ScalarVariable name="label" valueReference="23" causality="output" variability="discrete" initial="exact"><String start="-"/></ScalarVariable>
     <ScalarVariable name="f" valueReference="24" causality="output" variability="discrete" initial="exact"><Enumeration declaredType="Level" start="1"/></ScalarVariable>
     <ScalarVariable name="steps" valueReference="25" causality="output" variability="discrete" initial="exact"><Integer start="0"/></ScalarVariable>
+    <ScalarVariable name="fail_get_after" valueReference="7" causality="parameter" variability="fixed"><Integer start="0" min="0"/></ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
@@ -93,7 +101,7 @@ typedef struct {
     fmi2CallbackFunctions cb;
     fmi2String name;
     double gain; int offset; int invert; char prefix[64]; int level0; int stop_after;
-    int finish_step;
+    int finish_step; int fail_get_after;
     double x; int n; int b; char s[64]; int e;
     double y; int m; int c; char label[160]; int f; int steps;
     double time; int terminated;
@@ -132,8 +140,20 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) { return fmi2OK; }
 fmi2Status fmi2Terminate(fmi2Component c) { return fmi2OK; }
 fmi2Status fmi2Reset(fmi2Component c) { return fmi2Error; }
 
+static int unavailable(M *m, const fmi2ValueReference vr[], size_t n) {
+    char text[100]; size_t i;
+    if (m->fail_get_after <= 0 || m->steps < m->fail_get_after) return 0;
+    for (i = 0; i < n; i++) if (vr[i] >= 20) {
+        snprintf(text, sizeof text, "outputs unavailable after %d steps", m->fail_get_after);
+        say(m, fmi2Error, text);
+        return 1;
+    }
+    return 0;
+}
+
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) {
     M *m = (M *)c; size_t i;
+    if (unavailable(m, vr, n)) return fmi2Error;
     for (i = 0; i < n; i++) switch (vr[i]) {
         case 0: v[i] = m->gain; break; case 10: v[i] = m->x; break; case 20: v[i] = m->y; break;
         default: return fmi2Error; }
@@ -141,9 +161,11 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
 }
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) {
     M *m = (M *)c; size_t i;
+    if (unavailable(m, vr, n)) return fmi2Error;
     for (i = 0; i < n; i++) switch (vr[i]) {
         case 1: v[i] = m->offset; break; case 4: v[i] = m->level0; break;
-        case 5: v[i] = m->stop_after; break; case 11: v[i] = m->n; break;
+        case 5: v[i] = m->stop_after; break; case 7: v[i] = m->fail_get_after; break;
+        case 11: v[i] = m->n; break;
         case 14: v[i] = m->e; break; case 21: v[i] = m->m; break; case 24: v[i] = m->f; break;
         case 25: v[i] = m->steps; break;
         default: return fmi2Error; }
@@ -165,16 +187,25 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     return fmi2OK;
 }
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]) {
-    M *m = (M *)c; size_t i;
+    M *m = (M *)c; size_t i; char text[100];
     for (i = 0; i < n; i++) switch (vr[i]) {
-        case 0: m->gain = v[i]; break; case 10: m->x = v[i]; break; default: return fmi2Error; }
+        case 0: m->gain = v[i]; break;
+        case 10:
+            if (!(v[i] >= -1000.0 && v[i] <= 1000.0)) {
+                snprintf(text, sizeof text, "x = %g is outside [-1000, 1000]", v[i]);
+                say(m, fmi2Error, text);
+                return fmi2Error;
+            }
+            m->x = v[i]; break;
+        default: return fmi2Error; }
     return fmi2OK;
 }
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]) {
     M *m = (M *)c; size_t i;
     for (i = 0; i < n; i++) switch (vr[i]) {
         case 1: m->offset = v[i]; break; case 4: m->level0 = v[i]; break;
-        case 5: m->stop_after = v[i]; break; case 11: m->n = v[i]; break;
+        case 5: m->stop_after = v[i]; break; case 7: m->fail_get_after = v[i]; break;
+        case 11: m->n = v[i]; break;
         case 14: m->e = v[i]; break; default: return fmi2Error; }
     return fmi2OK;
 }
@@ -253,22 +284,35 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
 
 def build_typed_fmu(folder: Path) -> Path:
     """Compile the model into ``folder`` and return ``folder / "typed.fmu"``."""
-    folder = Path(folder)
+    return _build(Path(folder), "typed", MODEL_DESCRIPTION)
+
+
+def build_numeric_fmu(folder: Path) -> Path:
+    """The model without its Boolean and String outputs, as ``folder / "numeric.fmu"``."""
+    md = "".join(line + "\n" for line in MODEL_DESCRIPTION.splitlines()
+                 if 'name="c"' not in line and 'name="label"' not in line)
+    start, end = md.index("    <Outputs>"), md.index("    </Outputs>")
+    outputs = "".join(f'<Unknown index="{i}" dependencies=""/>' for i in (13, 14, 15, 16))
+    md = md[:start] + f"    <Outputs>{outputs}\n" + md[end:]
+    return _build(Path(folder), "numeric", md)
+
+
+def _build(folder: Path, name: str, model_description: str) -> Path:
     cc = shutil.which("gcc") or shutil.which("cc")
     if cc is None:
         raise RuntimeError("no C compiler (gcc or cc) on PATH: the C FMU test needs one")
-    build = folder / "typed_build"
+    build = folder / f"{name}_build"
     (build / "binaries" / "linux64").mkdir(parents=True, exist_ok=True)
     (build / "sources").mkdir(exist_ok=True)
     source = build / "sources" / "typed.c"
     source.write_text(SOURCE.replace("@GUID@", GUID))
-    (build / "modelDescription.xml").write_text(MODEL_DESCRIPTION)
+    (build / "modelDescription.xml").write_text(model_description)
     headers = Path(fmpy.__file__).parent / "c-code"
     subprocess.run([cc, "-shared", "-fPIC", "-O1", "-Wall", "-Wno-unused-parameter", "-Wno-format-security",
                     "-I", str(headers), str(source), "-o",
                     str(build / "binaries" / "linux64" / "typed.so")],
                    check=True, capture_output=True, text=True)
-    fmu = folder / "typed.fmu"
+    fmu = folder / f"{name}.fmu"
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
         for p in sorted(build.rglob("*")):
             if p.is_file():

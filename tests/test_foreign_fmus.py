@@ -140,7 +140,7 @@ def test_the_model_description_is_the_table(typed_fmu):
     assert t.get("e").items == (("low", 1), ("mid", 2), ("high", 3))
     assert t.get("prefix").start == "n=" and t.get("invert").start is False
     assert set(t.settable) == {"gain", "offset", "invert", "prefix", "level0", "stop_after",
-                               "finish_step", "x", "n", "b", "s", "e"}
+                               "finish_step", "fail_get_after", "x", "n", "b", "s", "e"}
     assert check_value(t.get("e"), "high", "a.e") == (3, None)
     assert check_value(t.get("e"), 4, "a.e")[1] == "an item of a.e: low (1), mid (2), high (3)"
     assert check_value(t.get("b"), 1, "a.b")[1] == "true or false (a.b is a Boolean)"

@@ -95,13 +95,15 @@ class FmuSlave(Slave):
         self._set_cache: dict[tuple, list] = {}
         extract(str(self.path), unzipdir=self._unzip)
 
-        self._errors_logged = 0  # messages of status error or fatal so far
+        # messages of status error or fatal so far, in a C long: the master's compiled step
+        # (orchestrator/_kernel.c) reads it before each fmi2DoStep, as do_step does
+        self._errors = (ctypes.c_long * 1)()
 
         def logger(env, instance, status, category, message):
             text = message.decode("utf-8", "replace") if message else ""
             self.messages.append(f"[{_STATUS[status] if 0 <= status < 6 else status}] {text}")
             if status in (3, 4):
-                self._errors_logged += 1
+                self._errors[0] += 1
 
         self._callbacks = fmi2CallbackFunctions()
         self._logger = fmi2CallbackLoggerTYPE(logger)
@@ -246,26 +248,64 @@ class FmuSlave(Slave):
                 both += val[:]
         return [both[j] for j in self._out_perm]
 
+    # --- what the master's compiled Jacobi step takes (orchestrator/kernel.py) --------------
+    def kernel_spec(self) -> tuple | None:
+        """This instance for ``orchestrator/_kernel.c``: the addresses of its component, of
+        fmi2DoStep, fmi2GetReal, fmi2GetInteger, fmi2SetReal, fmi2SetInteger and of its error
+        count, its real and integer output value references (the batches of
+        :meth:`get_all_outputs`, in their order) and each output's position among them. None
+        before setup or when an output is a Boolean or a String (the kernel moves reals and
+        integers only)."""
+        if not (self._instantiated and self._out_plain):
+            return None
+        dll = self._fmu.dll
+        fam = {b[0]: list(b[2]) for b in self._out_batches}
+        return (self._cp.value, *(ctypes.cast(dll[f"fmi2{n}"], ctypes.c_void_p).value
+                                  for n in ("DoStep", "GetReal", "GetInteger", "SetReal",
+                                            "SetInteger")),
+                ctypes.addressof(self._errors), fam.get("Real", []), fam.get("Integer", []),
+                list(self._out_perm))
+
+    def kernel_inputs(self, indices: Sequence[int]) -> tuple | None:
+        """The batches :meth:`set_inputs` makes for ``indices``: ``(real value references,
+        their positions in indices, integer value references, their positions)``; None when one
+        of them is a Boolean or a String."""
+        if not self._instantiated:
+            return None
+        got = {"Real": ([], []), "Integer": ([], [])}
+        for fam, pos, vr, *_ in self._plan(indices):
+            if fam not in got:
+                return None
+            got[fam] = (list(vr), list(pos))
+        return (*got["Real"], *got["Integer"])
+
     def get_outputs(self, indices: Sequence[int]) -> list:
         out = self.get_all_outputs()
         return [out[i] for i in indices]
 
     def do_step(self, t: float, dt: float) -> None:
         self._t = t
-        errors = self._errors_logged
+        errors = self._errors[0]
         st = self._bare_do_step(self._cp, _c_double(t), _c_double(dt), 1)
         if st > 1:
-            if st == 2 and self._errors_logged == errors and self._terminated():
-                last = self._last_successful_time()
-                msg = "; ".join(self.messages[-5:])
-                # the step counts when the FMU reached its end (to a nanosecond, the clock)
-                done = last is not None and abs(last - (t + dt)) <= 1e-9
-                raise TerminationRequested(
-                    self.name, t, "fmi2DoStep returned fmi2Discard and fmi2GetBooleanStatus("
-                    "fmi2Terminated) is true" + (f" (last successful time {last:.9g} s)"
-                                                 if last is not None else "")
-                    + (f": {msg}" if msg else ""), step_completed=done)
-            self._check("fmi2DoStep", st)
+            self.step_failed(t, dt, st, errors)
+
+    def step_failed(self, t: float, dt: float, st: int, errors: int) -> None:
+        """Raise for fmi2DoStep(t, dt) having returned ``st`` > fmi2Warning, ``errors`` being
+        the count of error messages before the call: :class:`TerminationRequested` for the
+        FMU's request to stop (see the module docstring), else :class:`SlaveError`."""
+        self._t = t
+        if st == 2 and self._errors[0] == errors and self._terminated():
+            last = self._last_successful_time()
+            msg = "; ".join(self.messages[-5:])
+            # the step counts when the FMU reached its end (to a nanosecond, the clock)
+            done = last is not None and abs(last - (t + dt)) <= 1e-9
+            raise TerminationRequested(
+                self.name, t, "fmi2DoStep returned fmi2Discard and fmi2GetBooleanStatus("
+                "fmi2Terminated) is true" + (f" (last successful time {last:.9g} s)"
+                                             if last is not None else "")
+                + (f": {msg}" if msg else ""), step_completed=done)
+        self._check("fmi2DoStep", st)
 
     def _terminated(self) -> bool:
         value = self._ctype["Boolean"](0)
