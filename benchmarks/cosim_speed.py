@@ -21,7 +21,9 @@ single-rate are printed.
 
 The engine table: our master's in-process, cosim, cosim with the FMUs' direct lane switched
 off (``QUADFDI_FMU_LANE=0``: every FMI call through pythonfmu's layer, as before the lane; see
-docs/fmus.md) and in-process with the components' compiled twins switched off
+docs/fmus.md), cosim with the master's compiled Jacobi step switched off
+(:mod:`quadfdi.orchestrator.kernel`: every FMI call through the slaves' ctypes calls, as
+before the kernel) and in-process with the components' compiled twins switched off
 (:mod:`quadfdi.components.compiled`: every component in Python) alternate ``--engine-repeat``
 times (default 2) and the fastest of each is kept; libcosim runs once.
 
@@ -214,6 +216,18 @@ def lane_off_run(scenario: Path, fmu_dir: Path, out: Path) -> dict:
             os.environ["QUADFDI_FMU_LANE"] = old
 
 
+def kernel_off_run(scenario: Path, fmu_dir: Path, out: Path) -> dict:
+    """A cosim run with the master's compiled Jacobi step switched off
+    (quadfdi.orchestrator.kernel: every FMI call through the slaves' ctypes calls)."""
+    from quadfdi.orchestrator import kernel
+
+    old, kernel.ENABLED = kernel.ENABLED, False
+    try:
+        return master_run(scenario, "cosim", fmu_dir, out)
+    finally:
+        kernel.ENABLED = old
+
+
 def twins_off_run(scenario: Path, fmu_dir: Path, out: Path) -> dict:
     """An in-process run with the components' compiled twins switched off
     (quadfdi.components.compiled: the plant's and the detector's arithmetic in Python)."""
@@ -235,13 +249,15 @@ def engine_rows(scenario: Path, sc, fmu_dir: Path, system: Path, work: Path,
         runs["cos"].append(master_run(scenario, "cosim", fmu_dir, work / "cosim"))
         runs["inp"].append(master_run(scenario, "inprocess", fmu_dir, work / "inprocess"))
         runs["off"].append(lane_off_run(scenario, fmu_dir, work / "cosim-lane-off"))
+        runs["ker"].append(kernel_off_run(scenario, fmu_dir, work / "cosim-kernel-off"))
         runs["py"].append(twins_off_run(scenario, fmu_dir, work / "inprocess-python"))
-    cos, inp, off, py = (min(runs[k], key=lambda r: r["wall_time"])
-                         for k in ("cos", "inp", "off", "py"))
+    cos, inp, off, ker, py = (min(runs[k], key=lambda r: r["wall_time"])
+                              for k in ("cos", "inp", "off", "ker", "py"))
     lc = None if skip_libcosim else libcosim_run(scenario, system)
     rows = [("our master, inprocess", inp["wall_time"], inp["steps"], inp["status"], None),
             ("our master, cosim (fmpy)", cos["wall_time"], cos["steps"], cos["status"], None),
             ("cosim, lane off", off["wall_time"], off["steps"], off["status"], None),
+            ("cosim, kernel off", ker["wall_time"], ker["steps"], ker["status"], None),
             ("inprocess, twins off", py["wall_time"], py["steps"], py["status"], None)]
     if lc is not None:
         rows.append(("libcosim (libcosimpy)", lc["run"], lc["steps"], lc["status"], lc["load"]))
@@ -255,6 +271,7 @@ def engine_rows(scenario: Path, sc, fmu_dir: Path, system: Path, work: Path,
     c, i = per["our master, cosim (fmpy)"], per["our master, inprocess"]
     text = (f"ratios per step (best of {max(best_of, 1)}): cosim / inprocess = {c / i:.2f}, "
             f"cosim / cosim with the lane off = {c / per['cosim, lane off']:.2f}, "
+            f"cosim / cosim with the kernel off = {c / per['cosim, kernel off']:.2f}, "
             f"inprocess / inprocess with the twins off = {i / per['inprocess, twins off']:.2f}")
     if lc is not None:
         lcs = per["libcosim (libcosimpy)"]
