@@ -43,8 +43,8 @@ def worth_it() -> bool:
 
 class RecordedColumns:
     """What the plot functions read of a :class:`.observers.Recorder` (``times``, ``names``,
-    ``types``, ``column``) for the columns ``names`` (default all), from plain arrays: it pickles
-    in one piece."""
+    ``types``, ``array``, ``column``) for the columns ``names`` (default all), from plain
+    arrays: it pickles in one piece."""
 
     def __init__(self, recorder, names=None):
         self.times = recorder.times
@@ -53,6 +53,10 @@ class RecordedColumns:
         self.names = [n for n, _ in pairs]
         self.types = [k for _, k in pairs]
         self._arrays = {n: recorder.array(n) for n in self.names}
+
+    def array(self, name: str):
+        """The column's recorded array, or None if it was not recorded."""
+        return self._arrays.get(name)
 
     def column(self, name: str):
         from .observers.recorder import _typed

@@ -14,18 +14,24 @@ so: a run without the detector still gets its flight path. Any other system gets
 Real, steps for an Integer, Boolean or Enumeration, steps over the distinct values for a String),
 :data:`PANELS_PER_FIGURE` panels a figure. Uses matplotlib's Agg canvas directly (no pyplot, no
 global backend change).
+
+A 30 s flight at 1 ms (30,000 samples a column) took 0.94 s of CPU for the five figures on the
+project's machine: 0.26 s building them (figure, panels, plot calls), 0.47 s of Agg drawing,
+0.12 s of PNG. The columns are read as the recorder's float arrays (``array``), never as lists
+turned back into arrays (0.1-0.2 s of the building); and whatever does not need the recording
+is a :class:`Layout` (figures, panels, labels, titles, fixed limits), which the helper process
+of :mod:`.plot_process` builds and draws once while the run steps: its first drawing makes the
+tick objects and the text metrics of the labels, which the drawing after the run reuses.
 """
 from __future__ import annotations
-
-import math
 
 from pathlib import Path
 from typing import Sequence
 
 from .observers.recorder import Recorder
 
-__all__ = ["write_plots", "write_signal_plots", "columns_used", "FIGURES", "RESIDUAL_INDEX",
-           "PANELS_PER_FIGURE", "MAX_FIGURES"]
+__all__ = ["write_plots", "write_signal_plots", "Layout", "columns_used", "FIGURES",
+           "RESIDUAL_INDEX", "PANELS_PER_FIGURE", "MAX_FIGURES"]
 
 #: the figures of :func:`write_plots`, in the order they are drawn
 FIGURES = ("flight_path.png", "fault_flags.png", "residuals.png", "fault_estimates.png",
@@ -37,6 +43,7 @@ RESIDUAL_INDEX = {"phi": 1, "theta": 2, "x": 4, "y": 5, "z": 6}
 PANELS_PER_FIGURE = 8
 MAX_FIGURES = 8
 _LOST = 0.99
+_DPI = 110
 # per line: the panels are about 750 px wide (6.8 in at 110 dpi), so 1000 buckets of a min and
 # a max give every pixel column its extremes; more points only cost drawing time
 _MAX_POINTS = 2000
@@ -76,40 +83,122 @@ def _envelope(t: Sequence[float], v: Sequence[float]):
             np.concatenate([v_out, np.asarray(v[m:], dtype=float)]))
 
 
-def _changes(t: Sequence[float], v: Sequence[float]):
-    """A piecewise-constant signal reduced to its change points (exact for a ``post`` step)."""
-    if not v:
+def _changes(t: Sequence[float], v: Sequence):
+    """A piecewise-constant signal reduced to its change points (exact for a ``post`` step):
+    the first sample, every sample that differs from the one before, and the last sample, as
+    arrays (on the recorded arrays, 0.02 ms for 30,000 samples; the loop it replaced took
+    1.4 ms, and the lists it needed more)."""
+    import numpy as np
+
+    if len(v) == 0:
         return t, v
-    tt, vv = [t[0]], [v[0]]
-    for k in range(1, len(v)):
-        if v[k] != vv[-1]:
-            tt.append(t[k])
-            vv.append(v[k])
-    tt.append(t[-1])
-    vv.append(v[-1])
-    return tt, vv
+    vv = np.asarray(v)
+    keep = np.concatenate(([0], np.flatnonzero(vv[1:] != vv[:-1]) + 1, [len(vv) - 1]))
+    return np.asarray(t, dtype=float)[keep], vv[keep]
 
 
 def _line(ax, t, v, *args, **kw):
     ax.plot(*_envelope(t, v), *args, **kw)
 
 
+def _canvas(width: float, height: float):
+    """A figure of ``width`` x ``height`` in at the PNG's dpi on its own Agg canvas."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), dpi=_DPI)
+    FigureCanvasAgg(fig)
+    return fig
+
+
 def _figure(rows: int, height: float = 2.2, width: float = 8.0):
     """A figure of ``rows`` panels over one time axis, on fixed margins (in inches: room for
     the y tick labels and a two-line label on the left, the x label below, a title above).
     Constrained layout measured every text of the figure and took half of the plotting time."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
     total = 0.8 + height * rows
-    fig = Figure(figsize=(width, total))
-    FigureCanvasAgg(fig)
+    fig = _canvas(width, total)
     left, right, bottom, top, gap = 1.0, 0.2, 0.5, 0.35, 0.12  # in
     fig.subplots_adjust(left=left / width, right=1.0 - right / width, bottom=bottom / total,
                         top=1.0 - top / total,
                         hspace=gap * rows / max(total - bottom - top - gap * (rows - 1), 0.1))
     axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
+    axes[-1].set_xlabel("time, s")
     return fig, list(axes)
+
+
+def _flight_layout():
+    fig = _canvas(10, 4.5)
+    # fixed margins, in inches of the 10 x 4.5 in figure (see _figure)
+    fig.subplots_adjust(left=0.8 / 10, right=1.0 - 0.2 / 10, bottom=0.55 / 4.5,
+                        top=1.0 - 0.6 / 4.5, wspace=0.25)
+    top, alt = fig.subplots(1, 2, width_ratios=(1, 1.4))
+    top.set_xlabel("y (east), m")
+    top.set_ylabel("x (north), m")
+    top.set_aspect("equal", adjustable="datalim")
+    top.set_title("top view", fontsize=9)
+    alt.set_xlabel("time, s")
+    alt.set_ylabel("altitude -z, m")
+    alt.set_title("altitude", fontsize=9)
+    return fig, [top, alt], [alt]
+
+
+def _flags_layout():
+    fig, axes = _figure(3, 1.4)
+    for ax, n in zip(axes, _FLAGS):
+        ax.set_ylabel(n)
+        ax.set_ylim(-0.15, 1.15)
+        ax.set_yticks([0, 1])
+    return fig, axes, axes
+
+
+def _panels_layout(height: float, ylabels: Sequence[str | None]):
+    fig, axes = _figure(len(ylabels), height)
+    for ax, label in zip(axes, ylabels):
+        if label is not None:  # None: it depends on the data
+            ax.set_ylabel(label)
+    return fig, axes, axes
+
+
+_FLAGS = ("flag1", "flag2", "fault")
+_LAYOUTS = {"flight_path.png": _flight_layout, "fault_flags.png": _flags_layout,
+            "residuals.png": lambda: _panels_layout(1.5, list(RESIDUAL_INDEX)),
+            "fault_estimates.png": lambda: _panels_layout(2.0, ("alpha_hat", "alpha_hat_ma")),
+            "thrust_yaw.png": lambda: _panels_layout(2.0, ("thrust, N", None))}
+
+
+class Layout:
+    """The figures of :func:`write_plots` before their data: figure, canvas, panels, axis
+    labels, titles and fixed limits (the flags' 0/1 axes), for the figures ``only`` (default
+    all). Nothing here reads the recording, so a helper process builds it while the run steps
+    (:mod:`.plot_process`) and after the run only the data remain to be drawn.
+
+    ``span``: the time axis ``(start, end)`` the run is planned for, the x limits of the time
+    panels until the data come (:meth:`warm` draws them on it); the data put the time axes
+    back to matplotlib's autoscaling, so the figures do not depend on it (a run that stops
+    early gets the axis of its data). The figures are drawn once, by :func:`write_plots`."""
+
+    def __init__(self, title: str = "", only: Sequence[str] | None = None,
+                 span: tuple[float, float] | None = None):
+        self.title = title
+        #: name -> (figure, its panels, the panels over time)
+        self.figures: dict[str, tuple] = {}
+        want = set(FIGURES if only is None else only)
+        for name, build in _LAYOUTS.items():
+            if name not in want:
+                continue
+            fig, axes, timed = build()
+            if title:
+                fig.suptitle(title, fontsize=10)
+            if span is not None:
+                margin = 0.05 * (span[1] - span[0])  # the autoscaling's axes.xmargin
+                timed[0].set_xlim(span[0] - margin, span[1] + margin)
+            self.figures[name] = (fig, axes, timed)
+
+    def warm(self) -> None:
+        """Draw every figure once without its data: the tick objects, the text metrics of
+        the labels and titles and the canvas' renderer are made now, not after the run."""
+        for fig, _, _ in self.figures.values():
+            fig.canvas.draw()
 
 
 def _shade(ax, faults: Sequence[tuple], gusts: Sequence[tuple]) -> None:
@@ -130,7 +219,7 @@ def write_plots(rec: Recorder, out: str | Path, *,
                 gusts: Sequence[tuple[float, float]] = (), title: str = "",
                 plant: str = "plant", trajectory: str = "trajectory",
                 detector: str = "detector", altitude: dict | None = None,
-                only: Sequence[str] | None = None) -> list[Path]:
+                only: Sequence[str] | None = None, layout: Layout | None = None) -> list[Path]:
     """Write the plots into folder ``out``; returns the files written.
 
     ``only``: the names of :data:`FIGURES` to draw (default all).
@@ -139,91 +228,85 @@ def write_plots(rec: Recorder, out: str | Path, *,
     ``waypoints`` are ``(t, x, y, z)`` (:func:`quadfdi.components.trajectory.waypoints`),
     ``faults`` ``(t_start, t_end, rotor, alpha)`` (:func:`.observers.fault_intervals`), ``gusts``
     ``(t_start, t_end)`` (:func:`.observers.gust_intervals`).
+    ``layout``: the figures built beforehand, with this ``title``, for at least ``only``
+    (default: built here); the same bytes either way.
     """
+    import numpy as np
+
+    want = [n for n in FIGURES if only is None or n in only]
+    layout = Layout(title, want) if layout is None else layout
+    if layout.title != title or not set(want) <= set(layout.figures):
+        raise ValueError("write_plots: the layout was built for another title or other figures")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    t = rec.times
-    col = rec.column
+    t = np.asarray(rec.times, dtype=float)
     written: list[Path] = []
-    want = set(FIGURES if only is None else only)
+
+    def real(name: str):  # a Real column as float64 (the recorder's own array)
+        a = rec.array(name)
+        return None if a is None else np.asarray(a, dtype=float)
+
+    def figure(name: str):
+        fig, axes, timed = layout.figures[name]
+        for ax in timed:  # the data's own time axis (see Layout)
+            ax.set_autoscalex_on(True)
+        return fig, axes
 
     def save(fig, name: str) -> None:
-        if title:
-            fig.suptitle(title, fontsize=10)
         path = out / name
-        fig.savefig(path, dpi=110)
+        fig.savefig(path, dpi=_DPI)
         written.append(path)
 
     # flight path
-    pos = [col(f"{plant}.pos[{i}]") for i in (1, 2, 3)]
-    ref = [col(f"{trajectory}.pos_ref[{i}]") for i in (1, 2, 3)]
-    if "flight_path.png" in want and (all(p is not None for p in pos)
-                                      or all(r is not None for r in ref)):
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-
-        fig = Figure(figsize=(10, 4.5))
-        FigureCanvasAgg(fig)
-        # fixed margins, in inches of the 10 x 4.5 in figure (see _figure)
-        fig.subplots_adjust(left=0.8 / 10, right=1.0 - 0.2 / 10, bottom=0.55 / 4.5,
-                            top=1.0 - 0.6 / 4.5, wspace=0.25)
-        top, alt = fig.subplots(1, 2, width_ratios=(1, 1.4))
-        if all(r is not None for r in ref):
-            every = max(1, len(t) // _MAX_POINTS)
+    pos = [real(f"{plant}.pos[{i}]") for i in (1, 2, 3)]
+    ref = [real(f"{trajectory}.pos_ref[{i}]") for i in (1, 2, 3)]
+    has_pos, has_ref = all(p is not None for p in pos), all(r is not None for r in ref)
+    if "flight_path.png" in want and (has_pos or has_ref):
+        fig, (top, alt) = figure("flight_path.png")
+        every = max(1, len(t) // _MAX_POINTS)
+        if has_ref:
             top.plot(ref[1][::every], ref[0][::every], "--", color="0.5", lw=1,
                      label="reference")
-            _line(alt, t, [-z for z in ref[2]], "--", color="0.5", lw=1, label="reference")
-        if all(p is not None for p in pos):
-            every = max(1, len(t) // _MAX_POINTS)
+            _line(alt, t, -ref[2], "--", color="0.5", lw=1, label="reference")
+        if has_pos:
             top.plot(pos[1][::every], pos[0][::every], color="C0", lw=1.2, label="flight")
-            _line(alt, t, [-z for z in pos[2]], color="C0", lw=1.2, label="flight")
+            _line(alt, t, -pos[2], color="C0", lw=1.2, label="flight")
         if waypoints:
             top.plot([w[2] for w in waypoints], [w[1] for w in waypoints], "o", color="green",
                      ms=5, label="waypoints")
             for n, w in enumerate(waypoints, start=1):
                 top.annotate(str(n), (w[2], w[1]), textcoords="offset points", xytext=(4, 4),
                              fontsize=8, color="green")
-        top.set_xlabel("y (east), m")
-        top.set_ylabel("x (north), m")
-        top.set_aspect("equal", adjustable="datalim")
         top.legend(fontsize=8)
-        top.set_title("top view", fontsize=9)
         low = (altitude or {}).get("lowest_after_fault")
-        if low is not None and all(p is not None for p in pos):
-            k = min(range(len(t)), key=lambda i: (-pos[2][i] - low, i)
-                    if t[i] >= faults[0][0] - 1e-9 else (math.inf, i)) if faults else None
-            if k is not None:
-                alt.plot([t[k]], [low], "v", color="C3", ms=7,
-                         label=f"lowest after the fault {low:.2f} m "
-                               f"(lost {altitude.get('loss_after_fault') or 0.0:.2f} m)")
-        alt.set_xlabel("time, s")
-        alt.set_ylabel("altitude -z, m")
+        if low is not None and has_pos and faults:
+            # the first sample from the fault on that is nearest the lowest altitude
+            gap = np.where(t >= faults[0][0] - 1e-9, -pos[2] - low, np.inf)
+            k = int(np.argmin(np.where(np.isnan(gap), np.inf, gap)))
+            alt.plot([t[k]], [low], "v", color="C3", ms=7,
+                     label=f"lowest after the fault {low:.2f} m "
+                           f"(lost {altitude.get('loss_after_fault') or 0.0:.2f} m)")
         _shade(alt, faults, gusts)
         alt.legend(fontsize=8)
-        alt.set_title("altitude", fontsize=9)
         save(fig, "flight_path.png")
 
     # fault flags (Fig. 10)
-    flags = [(n, col(f"{detector}.{n}")) for n in ("flag1", "flag2", "fault")]
+    flags = [(n, rec.column(f"{detector}.{n}")) for n in _FLAGS]
     if "fault_flags.png" in want and any(v is not None for _, v in flags):
-        fig, axes = _figure(3, 1.4)
+        fig, axes = figure("fault_flags.png")
         for ax, (n, v) in zip(axes, flags):
             _shade(ax, faults, gusts)
             if v is None:
                 _missing(ax, f"{detector}.{n}")
             else:
                 ax.step(*_changes(t, v), where="post", color="C0", lw=1.2)
-            ax.set_ylabel(n)
-            ax.set_ylim(-0.15, 1.15)
-            ax.set_yticks([0, 1])
-        axes[-1].set_xlabel("time, s")
         save(fig, "fault_flags.png")
 
     # residues and bounds (Fig. 6)
-    res = {k: (col(f"{detector}.residual[{i}]"), col(f"{detector}.bound_upper[{i}]"),
-               col(f"{detector}.bound_lower[{i}]")) for k, i in RESIDUAL_INDEX.items()}
+    res = {k: (real(f"{detector}.residual[{i}]"), real(f"{detector}.bound_upper[{i}]"),
+               real(f"{detector}.bound_lower[{i}]")) for k, i in RESIDUAL_INDEX.items()}
     if "residuals.png" in want and any(r[0] is not None for r in res.values()):
-        fig, axes = _figure(len(res), 1.5)
+        fig, axes = figure("residuals.png")
         for ax, (k, (r, up, lo)) in zip(axes, res.items()):
             _shade(ax, faults, gusts)
             if r is None:
@@ -234,15 +317,14 @@ def write_plots(rec: Recorder, out: str | Path, *,
                     _line(ax, t, up, color="C0", lw=0.8, label="upper bound")
                 if lo is not None:
                     _line(ax, t, lo, color="k", lw=0.8, label="lower bound")
-            ax.set_ylabel(k)
         axes[0].legend(fontsize=7, ncol=3, loc="upper right")
-        axes[-1].set_xlabel("time, s")
         save(fig, "residuals.png")
 
     # fault estimates (Figs. 8-9)
-    est = [[col(f"{detector}.{b}[{i}]") for i in range(1, 5)] for b in ("alpha_hat", "alpha_hat_ma")]
+    est = [[real(f"{detector}.{b}[{i}]") for i in range(1, 5)]
+           for b in ("alpha_hat", "alpha_hat_ma")]
     if "fault_estimates.png" in want and any(v is not None for e in est for v in e):
-        fig, axes = _figure(2, 2.0)
+        fig, axes = figure("fault_estimates.png")
         for ax, b, e in zip(axes, ("alpha_hat", "alpha_hat_ma"), est):
             _shade(ax, faults, gusts)
             if all(v is None for v in e):
@@ -250,19 +332,17 @@ def write_plots(rec: Recorder, out: str | Path, *,
             for i, v in enumerate(e, start=1):
                 if v is not None:
                     _line(ax, t, v, lw=1, label=f"rotor {i}")
-            ax.set_ylabel(b)
         axes[0].legend(fontsize=7, ncol=4, loc="upper left")
-        axes[-1].set_xlabel("time, s")
         save(fig, "fault_estimates.png")
 
     # rotor thrusts and yaw rate
-    thrust = [col(f"{plant}.thrust[{i}]") for i in range(1, 5)]
-    yaw = col(f"{plant}.omega[3]")
+    thrust = [real(f"{plant}.thrust[{i}]") for i in range(1, 5)]
+    yaw = real(f"{plant}.omega[3]")
     yaw_name = "body rate r"
     if yaw is None:
-        yaw, yaw_name = col(f"{plant}.eta_dot[3]"), "psi_dot"
+        yaw, yaw_name = real(f"{plant}.eta_dot[3]"), "psi_dot"
     if "thrust_yaw.png" in want and (any(v is not None for v in thrust) or yaw is not None):
-        fig, axes = _figure(2, 2.0)
+        fig, axes = figure("thrust_yaw.png")
         _shade(axes[0], faults, gusts)
         _shade(axes[1], faults, gusts)
         if all(v is None for v in thrust):
@@ -270,14 +350,12 @@ def write_plots(rec: Recorder, out: str | Path, *,
         for i, v in enumerate(thrust, start=1):
             if v is not None:
                 _line(axes[0], t, v, lw=1, label=f"rotor {i}")
-        axes[0].set_ylabel("thrust, N")
         axes[0].legend(fontsize=7, ncol=4, loc="upper left")
         if yaw is None:
             _missing(axes[1], "yaw rate")
         else:
             _line(axes[1], t, yaw, color="C4", lw=1)
         axes[1].set_ylabel(f"yaw rate ({yaw_name}), rad/s")
-        axes[1].set_xlabel("time, s")
         save(fig, "thrust_yaw.png")
     return written
 
@@ -309,10 +387,9 @@ def write_signal_plots(rec: Recorder, out: str | Path, *, title: str = "") -> li
             else:
                 ax.step(*_changes(t, [int(x) for x in v]), where="post", color="C1", lw=1.2)
             ax.set_ylabel(f"{name}\n({kind})", fontsize=8)
-        axes[-1].set_xlabel("time, s")
         if title:
             fig.suptitle(title, fontsize=10)
         path = out / f"outputs_{page // PANELS_PER_FIGURE + 1}.png"
-        fig.savefig(path, dpi=110)
+        fig.savefig(path, dpi=_DPI)
         written.append(path)
     return written
