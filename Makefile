@@ -10,9 +10,9 @@ SCENARIO ?= ssp/scenarios/square_rotor2_loss.json
 
 .PHONY: run test venv clean fmus ssp
 
-# the installation also compiles the components' C twins (components/_native.c): a changed
+# the installation also compiles the components' C twins (components/_native*.c): a changed
 # source installs again
-$(STAMP): pyproject.toml components/_native.c
+$(STAMP): pyproject.toml components/_native.c components/_native_controller.c components/_native.h
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[test]'

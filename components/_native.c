@@ -7,7 +7,7 @@
  * observer 2 (eq. 40) and the estimates' update (eq. 42); detector_bounds its moving windows
  * and the adaptive bounds of eqs. (38)-(39) with Flag1 and Flag2 (FaultDetector._bounds);
  * sensors_step the channel loop of sensors.py's Sensors.step, with CPython's random.gauss
- * (gauss). Each is written out in C operation
+ * (gauss); controller_step controller.py's Controller.step (in _native_controller.c). Each is written out in C operation
  * for operation: the same IEEE additions and products in the same order, libm's sin, cos, exp,
  * sqrt and pow (the ones Python calls), no contraction into fused multiply-adds and no
  * compiler's own math (built with -ffp-contract=off -fno-builtin). They return the very same
@@ -21,6 +21,8 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>
+
+#include "_native.h"
 
 /* the rotors' yaw reaction signs of eq. (4): rigidbody.YAW_SIGN */
 static const double YAW_SIGN[4] = {-1.0, 1.0, -1.0, 1.0};
@@ -683,6 +685,12 @@ static PyMethodDef METHODS[] = {
      "sensors_step(u, y, drift, history, rngs, drift_sigma, a, drift_k, sigma, bias): "
      "Sensors.step's channel loop compiled, bit for bit the same (y, drift, history changed "
      "in place)."},
+    {"controller_step", controller_step, METH_VARARGS,
+     "controller_step(u, y, integ, err, motors, est, acc, rates, att_ref, mode, given_up, held, "
+     "alpha_f, alarm_time, dt, step_constants, constants) -> (mode, given_up, held, alpha_f, "
+     "alarm_time, est, acc, rates, att_ref), or None where it is not the twin's case: "
+     "Controller.step compiled, bit for bit the same (y, integ, err, motors changed in place; "
+     "constants: compiled.controller_constants; _native_controller.c)."},
     {"gauss", gauss, METH_O,
      "gauss(rng) -> rng.gauss(0.0, 1.0), CPython's algorithm in C on rng's own random()."},
     {NULL, NULL, 0, NULL}};
@@ -702,5 +710,6 @@ PyMODINIT_FUNC PyInit__native(void)
     if (str_gauss_next == NULL || str_random == NULL || str_buf == NULL || str_pos == NULL
         || str_total == NULL || str_n == NULL)
         return NULL;
+    if (controller_init()) return NULL;
     return PyModule_Create(&MODULE);
 }

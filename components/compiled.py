@@ -70,6 +70,47 @@ def bounds_gains(monitored, p, k3u, k3l) -> tuple:
                  for v in (i, p.K_u1[i], p.K_u2[i], p.K_l1[i], p.K_l2[i], k3u[i], k3l[i]))
 
 
+#: the controller's parameters controller_step reads, in the order of _native_controller.c
+CONTROLLER_PARAMS = (
+    "mass", "g", "drag_x", "drag_y", "drag_z", "drag_p", "drag_q", "drag_r", "J_x", "J_y", "J_z",
+    "I_rotor", "k_f", "f_max", "lambda_xy", "lambda_z", "rho_xy", "rho_z", "eps_xy", "eps_z",
+    "ki_xy", "ki_z", "int_max_pos", "lambda_xy_fault", "rho_xy_fault", "ki_xy_fault",
+    "fault_gain_spin", "fault_gain_fade", "tilt_max", "tilt_max_fault", "tilt_rate_max",
+    "lambda_att", "lambda_yaw", "ki_att", "ki_yaw", "int_max_att", "rho_att", "rho_yaw", "eps_att",
+    "eps_yaw", "fault_law", "recover", "give_up", "fault_vertical_weight", "alarm_yaw_release",
+    "alarm_lowering", "probe_thrust", "latency_comp")
+_CONTROLLER_INTS = ("fault_law", "alarm_yaw_release", "latency_comp")
+
+
+def controller_constants(p, minv, pairs, inputs, outputs):
+    """``controller_step``'s constants, as native doubles (bytes, read in place): their count,
+    the parameters :data:`CONTROLLER_PARAMS` of ``p``, the inverse mixer ``minv`` (4 x 4), the
+    rotor pairs of :func:`.allocation.pair_axes` (4 x 7), the offsets of the inputs (eta, pos,
+    eta_dot, vel, pos_ref, vel_ref, acc_ref, yaw_ref, fault, rotor, alpha_hat) and of the
+    outputs (thrust_cmd, mode, eta_des), then the two-rotor gain tables GAINS[1], GAINS[-1],
+    DEGRADED[1], DEGRADED[-1] (:mod:`.controller_gains`; each its rows, its columns, the rows).
+    None where a parameter is not of its type (a Real given as an int passes through the
+    Python's outputs as an int: the twin would not)."""
+    from array import array
+
+    from .controller_gains import DEGRADED, GAINS
+
+    values = []
+    for name in CONTROLLER_PARAMS:
+        v = getattr(p, name)
+        if type(v) is not (int if name in _CONTROLLER_INTS else float):
+            return None
+        values.append(float(v))
+    values += [v for row in minv for v in row] + [float(v) for pair in pairs for v in pair]
+    values += [float(getattr(inputs, name)) for name in (
+        "eta", "pos", "eta_dot", "vel", "pos_ref", "vel_ref", "acc_ref", "yaw_ref", "fault",
+        "rotor", "alpha_hat")]
+    values += [float(outputs.thrust_cmd), float(outputs.mode), float(outputs.eta_des)]
+    for table in (GAINS[1.0], GAINS[-1.0], DEGRADED[1.0], DEGRADED[-1.0]):
+        values += [float(len(table)), float(len(table[0]))] + [v for row in table for v in row]
+    return array("d", [float(len(values) + 1)] + values).tobytes()
+
+
 def _gauss_agrees() -> bool:
     """The twin's Gaussian draws and generator state against this interpreter's
     ``random.Random.gauss(0.0, 1.0)``, bit for bit."""

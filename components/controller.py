@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 
+from . import compiled
 from .airframe import state_vars
 from .allocation import (allocate2, allocate3, allocate4, allocate4_lowering, allocate_a,
                          inverse_mixers, pair_axes)
@@ -115,6 +116,8 @@ class Controller(Component):
         self._minv, self._minv3 = inverse_mixers(p.l_w, p.l_l, p.mu)
         # per lost rotor: the other diagonal's two rotors, their torque axis b and arm
         self._pairs = pair_axes(p.l_w, p.l_l)
+        # the compiled twin's constants (None: its parameters are not its types; the Python)
+        self._flat = compiled.controller_constants(p, self._minv, self._pairs, IN, OUT)
         self.mode = 0
         self.reset()
 
@@ -250,6 +253,18 @@ class Controller(Component):
     # --- step ------------------------------------------------------------------------------
     def step(self, t: float, dt: float) -> None:
         """Command from the inputs at t, then integrate the tracking errors over the step."""
+        if compiled.NATIVE and self._flat is not None:
+            # the same step in C (components/_native_controller.c), on the same state; None
+            # where it is not its case (a fault mode, an input it does not take): the Python
+            out = compiled.twins.controller_step(
+                self.u, self.y, self.integ, self._err, self.motors, self.est, self.acc,
+                self.rates, self.att_ref, self.mode, self.given_up, self.held, self.alpha_f,
+                self.alarm_time, dt, self._step_constants(dt), self._flat)
+            if out is not None:
+                (self.mode, self.given_up, self.held, self.alpha_f, self.alarm_time, self.est,
+                 self.acc, self.rates, self.att_ref) = out
+                self._att_next, self._dt = self.att_ref, dt
+                return
         mode_before = self.mode
         self._filter(dt)
         self._dt = dt
