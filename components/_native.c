@@ -7,12 +7,13 @@
  * observer 2 (eq. 40) and the estimates' update (eq. 42); detector_bounds its moving windows
  * and the adaptive bounds of eqs. (38)-(39) with Flag1 and Flag2 (FaultDetector._bounds);
  * sensors_step the channel loop of sensors.py's Sensors.step, with CPython's random.gauss
- * (gauss); controller_step controller.py's Controller.step (in _native_controller.c). Each is written out in C operation
- * for operation: the same IEEE additions and products in the same order, libm's sin, cos, exp,
- * sqrt and pow (the ones Python calls), no contraction into fused multiply-adds and no
- * compiler's own math (built with -ffp-contract=off -fno-builtin). They return the very same
- * doubles as the Python; tests/test_native.py compares the two bit for bit on random inputs
- * and on whole flights. The Python stays the reference: read the equations there.
+ * (gauss); controller_step controller.py's Controller.step (_native_controller.c and
+ * _native_fault_laws.c). Each is written out in C operation for operation: the same IEEE
+ * additions and products in the same order, libm's sin, cos, exp, sqrt and pow (the ones
+ * Python calls), no contraction into fused multiply-adds and no compiler's own math (built
+ * with -ffp-contract=off -fno-builtin). They return the very same doubles as the Python;
+ * tests/test_native.py and tests/test_native_controller.py compare the two bit for bit on
+ * random inputs and on whole flights. The Python stays the reference: read the equations there.
  *
  * Built by setuptools (pyproject.toml, ext-modules) against the limited API, so the one
  * shared object loads in every CPython >= 3.8 of the platform, also inside the FMUs.

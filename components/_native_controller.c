@@ -1,6 +1,7 @@
 /* quadfdi.components._native: the controller's compiled twin (controller.py's Controller.step:
  * _filter, _desired_force, update_outputs and the step's tail; allocation.py's allocate4 and
- * allocate4_lowering; fault_laws.py's sig and fault_gain_weight).
+ * allocate4_lowering; fault_laws.py's sig and fault_gain_weight; the fault_law 2 laws are in
+ * _native_fault_laws.c).
  *
  * The same conventions as _native.c: the same IEEE operations in the same order as the Python
  * (which evaluates left to right: a - b * c - d is (a - (b * c)) - d), libm's sin, cos, tan,
@@ -11,10 +12,10 @@
  * Python bit for bit. The Python stays the reference: read the equations there.
  *
  * The twin covers what it can say for sure is its case; for anything else it returns None
- * before it changes anything, and Controller.step runs its Python on the same state:
- * fault modes (a rotor isolated), inputs or state that are not finite floats or small ints, and
- * any step where a math function would have raised in Python (a domain error, a division by
- * zero).
+ * before it changes anything, and Controller.step runs its Python on the same state (the two
+ * can alternate freely): the fault modes of fault_law 0 and 1 (euler_torques, reduced_torques,
+ * allocate3), inputs or state that are not finite floats or ints within 2**53, and any step
+ * where Python would have raised (a math domain error, a division by zero).
  */
 #define Py_LIMITED_API 0x03080000
 #define PY_SSIZE_T_CLEAN
@@ -23,6 +24,7 @@
 #include <string.h>
 
 #include "_native.h"
+#include "_native_controller.h"
 
 static PyObject *math_hypot; /* math.hypot, looked up once */
 
@@ -34,84 +36,6 @@ int controller_init(void)
     Py_DECREF(math);
     return math_hypot == NULL ? -1 : 0;
 }
-
-/* ---- the constants: compiled.controller_constants() as native doubles --------------------- */
-enum {
-    K_COUNT, K_MASS, K_G, K_DRAG_X, K_DRAG_Y, K_DRAG_Z, K_DRAG_P, K_DRAG_Q, K_DRAG_R, K_JX, K_JY,
-    K_JZ, K_I_ROTOR, K_K_F, K_F_MAX, K_LAMBDA_XY, K_LAMBDA_Z, K_RHO_XY, K_RHO_Z, K_EPS_XY,
-    K_EPS_Z, K_KI_XY, K_KI_Z, K_INT_MAX_POS, K_LAMBDA_XY_FAULT, K_RHO_XY_FAULT, K_KI_XY_FAULT,
-    K_FAULT_GAIN_SPIN, K_FAULT_GAIN_FADE, K_TILT_MAX, K_TILT_MAX_FAULT, K_TILT_RATE_MAX,
-    K_LAMBDA_ATT, K_LAMBDA_YAW, K_KI_ATT, K_KI_YAW, K_INT_MAX_ATT, K_RHO_ATT, K_RHO_YAW,
-    K_EPS_ATT, K_EPS_YAW, K_FAULT_LAW, K_RECOVER, K_GIVE_UP, K_FAULT_VERTICAL_WEIGHT,
-    K_ALARM_YAW_RELEASE, K_ALARM_LOWERING, K_PROBE_THRUST, K_LATENCY_COMP,
-    K_MINV,                 /* 4 x 4, rows: rotors */
-    K_PAIRS = K_MINV + 16,  /* per lost rotor: p1, p2, o, b_x, b_y, arm, arm_o */
-    K_IN = K_PAIRS + 28,    /* eta, pos, eta_dot, vel, pos_ref, vel_ref, acc_ref, yaw_ref,
-                               fault, rotor, alpha_hat */
-    K_OUT = K_IN + 11,      /* thrust_cmd, mode, eta_des */
-    K_TABLES = K_OUT + 3    /* GAINS[1], GAINS[-1], DEGRADED[1], DEGRADED[-1]: rows, columns,
-                               the rows */
-};
-enum { I_ETA, I_POS, I_ETA_DOT, I_VEL, I_POS_REF, I_VEL_REF, I_ACC_REF, I_YAW_REF, I_FAULT,
-       I_ROTOR, I_ALPHA_HAT };
-
-/* ---- Python's arithmetic where it is not the C operator ----------------------------------- */
-static double py_max(double a, double b) { return b > a ? b : a; }
-static double py_min(double a, double b) { return b < a ? b : a; }
-/* controller._clip */
-static double clip(double v, double lim) { return v < -lim ? -lim : (v > lim ? lim : v); }
-
-/* the twin's flag for "Python would have raised here" */
-typedef struct {
-    int raised;
-} Guard;
-
-static double dv(Guard *g, double a, double b)
-{
-    if (b == 0.0) g->raised = 1; /* ZeroDivisionError */
-    return a / b;
-}
-/* math.sin, cos, tan, asin, sqrt: ValueError where libm gives a NaN of a number, or an
-   infinity of a finite one (CPython's math_1) */
-static double checked(Guard *g, double x, double r)
-{
-    if ((isnan(r) && !isnan(x)) || (isinf(r) && isfinite(x))) g->raised = 1;
-    return r;
-}
-#define M_SIN(g, x) checked(g, x, sin(x))
-#define M_COS(g, x) checked(g, x, cos(x))
-#define M_TAN(g, x) checked(g, x, tan(x))
-#define M_ASIN(g, x) checked(g, x, asin(x))
-#define M_SQRT(g, x) checked(g, x, sqrt(x))
-
-/* math.atan2: CPython's m_atan2 (its own NaN and infinities, then libm's atan2) */
-static double m_atan2(double y, double x)
-{
-    const double pi = 3.141592653589793;
-    if (isnan(x) || isnan(y)) return Py_NAN;
-    if (isinf(y)) {
-        if (isinf(x)) return copysign(copysign(1.0, x) == 1.0 ? 0.25 * pi : 0.75 * pi, y);
-        return copysign(0.5 * pi, y);
-    }
-    if (isinf(x) || y == 0.0) return copysign(copysign(1.0, x) == 1.0 ? 0.0 : pi, y);
-    return atan2(y, x);
-}
-
-/* controller._wrap: (a + pi) % (2 pi) - pi with CPython's float_rem */
-static double wrap(double a)
-{
-    const double pi = 3.141592653589793, two_pi = 2.0 * 3.141592653589793;
-    double x = a + pi, mod = fmod(x, two_pi);
-    if (mod != 0.0 || isnan(mod)) {
-        if ((two_pi < 0.0) != (mod < 0.0)) mod += two_pi;
-    } else {
-        mod = copysign(0.0, two_pi);
-    }
-    return mod - pi;
-}
-
-/* fault_laws.sig */
-static double sig(Guard *g, double s, double eps) { return dv(g, s, fabs(s) + eps); }
 
 /* math.hypot(x, y), called in Python; -1 where it raised */
 static int py_hypot(double x, double y, double *out)
@@ -195,17 +119,6 @@ static int small_int(PyObject *o, long lo, long hi, long *v)
 static double rounded(double x) { return rint(x); }
 
 /* ---- the building blocks ------------------------------------------------------------------ */
-
-/* rigidbody.body_rates */
-static void body_rates(Guard *g, double phi, double theta, double phid, double thetad,
-                       double psid, double *out)
-{
-    double sp = M_SIN(g, phi), cp = M_COS(g, phi);
-    double st = M_SIN(g, theta), ct = M_COS(g, theta);
-    out[0] = phid - st * psid;
-    out[1] = cp * thetad + sp * ct * psid;
-    out[2] = -sp * thetad + cp * ct * psid;
-}
 
 /* allocation.allocate4 */
 static void allocate4(const double *mi, double fmax, double thrust, double tx, double ty,
@@ -315,8 +228,8 @@ typedef struct {
     PyObject *eta_des3; /* borrowed from u */
 } Result;
 
-static int step(const double *c, PyObject *u, PyObject *y, PyObject *integ_o, PyObject *motors_o,
-                PyObject *est_o, PyObject *acc_o, PyObject *rates_o, PyObject *att_o,
+static int step(const double *c, const Tables *tables, PyObject *u, PyObject *y,
+                PyObject *integ_o, PyObject *motors_o, PyObject *est_o, PyObject *acc_o, PyObject *rates_o, PyObject *att_o,
                 long mode_before, long given_up, long held, double alpha_f, double alarm_time,
                 double dt, PyObject *per_dt, Result *res)
 {
@@ -377,7 +290,7 @@ static int step(const double *c, PyObject *u, PyObject *y, PyObject *integ_o, Py
         degraded = alpha < c[K_GIVE_UP] && c[K_FAULT_LAW] == 2.0;
     }
     long mode_in = degraded ? lost + 4 : lost;
-    if (mode_in != 0) return NOT_MINE; /* the fault modes: the Python */
+    if (mode_in != 0 && c[K_FAULT_LAW] != 2.0) return NOT_MINE; /* fault laws 0, 1: Python */
 
     /* _filter */
     double wm[3];
@@ -491,7 +404,7 @@ static int step(const double *c, PyObject *u, PyObject *y, PyObject *integ_o, Py
         phi_d = r1, theta_d = r2;
     }
     res->att[0] = phi_d, res->att[1] = theta_d;
-    {
+    if (mode == 0) {
         /* normal mode, eqs. (20)-(22) */
         double e1 = phi - phi_d, e2 = theta - theta_d;
         double e3 = wrap(psi - yaw_ref);
@@ -523,6 +436,29 @@ static int step(const double *c, PyObject *u, PyObject *y, PyObject *integ_o, Py
             allocate4_lowering(c + K_MINV, c[K_F_MAX], thrust, tx, ty, tz, &g, res->f);
         else
             allocate4(c + K_MINV, c[K_F_MAX], thrust, tx, ty, tz, &g, res->f);
+    } else {
+        /* fault_law 2: two-rotor flight, or the isolated rotor flown on what is left of it */
+        res->err[3] = res->err[4] = res->err[5] = 0.0;
+        thrust = two_rotor_collective(c, fx, fy, fz, zx, zy, zz, thrust, &g);
+        const double *pair = c + K_PAIRS + 7 * (mode - 1);
+        int p1 = (int)pair[0], p2 = (int)pair[1], o = (int)pair[2], l = (int)mode - 1;
+        double b1 = pair[3], b2 = pair[4], arm = pair[5], arm_o = pair[6];
+        const double *fm = motors;
+        double eff = mode_in > 4 ? 1.0 - alpha : 0.0;
+        double t_a = arm_o * (fm[o] - eff * fm[l]);
+        double tau_b, tau_a;
+        two_rotor_torques(c, tables, dt, mode, phi, theta, psi, bx, by, bz, pr, qr, rr, b1, b2,
+                          arm * (fm[p1] - fm[p2]), t_a, mode_in > 4, h_rot, &g, &tau_b, &tau_a);
+        double *f = res->f;
+        f[0] = f[1] = f[2] = f[3] = 0.0;
+        if (mode_in > 4) {
+            double fo, fl;
+            allocate_a(c[K_F_MAX], dv(&g, tau_a, arm_o), eff, &fo, &fl);
+            f[o] = fo, f[l] = dv(&g, fl, eff);
+            thrust = py_max(thrust - fo - fl, 0.0);
+        }
+        allocate2(c[K_F_MAX], thrust, dv(&g, tau_b, arm), &f[p1], &f[p2]);
+        if (mode_in <= 4 && given_up != mode) f[l] = c[K_PROBE_THRUST];
     }
     res->eta_des3 = mode == 0 ? yaw_ref_o : eta_o[2];
     if (g.raised) return NOT_MINE;
@@ -579,6 +515,11 @@ PyObject *controller_step(PyObject *self, PyObject *args)
     }
     double c[K_TABLES]; /* the fixed part; the gain tables are read where they are used */
     memcpy(c, cbuf, sizeof c);
+    Tables tables;
+    if (read_tables(cbuf, clen / (Py_ssize_t)sizeof(double), &tables)) {
+        PyErr_SetString(PyExc_ValueError, "controller_step: not compiled.controller_constants()");
+        return NULL;
+    }
     if (PyList_Size(y) < (Py_ssize_t)c[K_OUT + 2] + 3 || PyList_Size(integ) != 6
         || PyList_Size(err) != 6 || PyList_Size(motors) != 4)
         Py_RETURN_NONE;
@@ -592,7 +533,7 @@ PyObject *controller_step(PyObject *self, PyObject *args)
     }
     if (!isfinite(alpha_f) || !isfinite(alarm_time) || !isfinite(dt)) Py_RETURN_NONE;
     Result r;
-    rc = step(c, u, y, integ, motors, est, acc, rates, att, mode, given_up, held, alpha_f,
+    rc = step(c, &tables, u, y, integ, motors, est, acc, rates, att, mode, given_up, held, alpha_f,
               alarm_time, dt, per_dt, &r);
     if (rc == FAILED) return NULL;
     if (rc == NOT_MINE) Py_RETURN_NONE;

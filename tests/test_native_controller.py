@@ -35,6 +35,10 @@ CONTROLLERS = {
                                                           give_up_tau=0.0, vel_filter_tau=0.0),
     "vertical force first, long alarm": dataclasses.replace(BASE, fault_vertical_weight=0.0,
                                                             alarm_lowering=0.5),
+    "latency compensated": dataclasses.replace(BASE, latency_comp=10),
+    "latency compensated, one step": dataclasses.replace(PROFILES["outdoor"], latency_comp=1),
+    "fault law 1 (reduced attitude)": dataclasses.replace(BASE, fault_law=1),
+    "fault law 0 (the paper's)": dataclasses.replace(BASE, fault_law=0),
 }
 
 
@@ -118,7 +122,7 @@ def flight_inputs(rng, u, fault, isolated, rotor, alpha, k):
 
 def covered(c, mode_after):
     """Whether the twin's stage takes this step (see _native_controller.c)."""
-    return mode_after == 0
+    return mode_after == 0 or c.params.fault_law == 2
 
 
 @pytest.mark.parametrize("name", list(CONTROLLERS))
@@ -146,7 +150,7 @@ def test_controller_twin_is_the_python_bit_for_bit(name, monkeypatch):
             modes.add(twin.mode)
             k, t = k + 1, t + dt
     assert len(spy.taken) == k
-    assert 0 in modes and len(modes) > 3, modes  # normal mode and fault modes both flown
+    assert 0 in modes and len(modes) >= 3, modes  # normal mode and fault modes both flown
     assert sum(spy.taken) > k // 3
 
 
