@@ -229,7 +229,8 @@ typedef struct {
 } Result;
 
 static int step(const double *c, const Tables *tables, PyObject *u, PyObject *y,
-                PyObject *integ_o, PyObject *motors_o, PyObject *est_o, PyObject *acc_o, PyObject *rates_o, PyObject *att_o,
+                PyObject *integ_o, PyObject *motors_o, PyObject *est_o, PyObject *acc_o,
+                PyObject *rates_o, PyObject *att_o,
                 long mode_before, long given_up, long held, double alpha_f, double alarm_time,
                 double dt, PyObject *per_dt, Result *res)
 {
