@@ -1,7 +1,7 @@
 /* quadfdi.components._native: the controller's compiled twin (controller.py's Controller.step:
  * _filter, _desired_force, update_outputs and the step's tail; allocation.py's allocate4 and
- * allocate4_lowering; fault_laws.py's sig and fault_gain_weight; the fault_law 2 laws are in
- * _native_fault_laws.c).
+ * allocate4_lowering; fault_laws.py's sig and fault_gain_weight; the fault laws and the
+ * three- and two-rotor allocations are in _native_fault_laws.c).
  *
  * The same conventions as _native.c: the same IEEE operations in the same order as the Python
  * (which evaluates left to right: a - b * c - d is (a - (b * c)) - d), libm's sin, cos, tan,
@@ -13,9 +13,8 @@
  *
  * The twin covers what it can say for sure is its case; for anything else it returns None
  * before it changes anything, and Controller.step runs its Python on the same state (the two
- * can alternate freely): the fault modes of fault_law 0 and 1 (euler_torques, reduced_torques,
- * allocate3), inputs or state that are not finite floats or ints within 2**53, and any step
- * where Python would have raised (a math domain error, a division by zero).
+ * can alternate freely): inputs or state that are not finite floats or ints within 2**53, and
+ * any step where Python would have raised (a math domain error, a division by zero).
  */
 #define Py_LIMITED_API 0x03080000
 #define PY_SSIZE_T_CLEAN
@@ -291,7 +290,6 @@ static int step(const double *c, const Tables *tables, PyObject *u, PyObject *y,
         degraded = alpha < c[K_GIVE_UP] && c[K_FAULT_LAW] == 2.0;
     }
     long mode_in = degraded ? lost + 4 : lost;
-    if (mode_in != 0 && c[K_FAULT_LAW] != 2.0) return NOT_MINE; /* fault laws 0, 1: Python */
 
     /* _filter */
     double wm[3];
@@ -437,7 +435,7 @@ static int step(const double *c, const Tables *tables, PyObject *u, PyObject *y,
             allocate4_lowering(c + K_MINV, c[K_F_MAX], thrust, tx, ty, tz, &g, res->f);
         else
             allocate4(c + K_MINV, c[K_F_MAX], thrust, tx, ty, tz, &g, res->f);
-    } else {
+    } else if (c[K_FAULT_LAW] == 2.0) {
         /* fault_law 2: two-rotor flight, or the isolated rotor flown on what is left of it */
         res->err[3] = res->err[4] = res->err[5] = 0.0;
         thrust = two_rotor_collective(c, fx, fy, fz, zx, zy, zz, thrust, &g);
@@ -460,6 +458,16 @@ static int step(const double *c, const Tables *tables, PyObject *u, PyObject *y,
         }
         allocate2(c[K_F_MAX], thrust, dv(&g, tau_b, arm), &f[p1], &f[p2]);
         if (mode_in <= 4 && given_up != mode) f[l] = c[K_PROBE_THRUST];
+    } else {
+        /* fault_law 0 (the paper's) or 1 (reduced attitude) on the three remaining rotors */
+        res->err[3] = res->err[4] = res->err[5] = 0.0;
+        double tx, ty;
+        if (c[K_FAULT_LAW] == 0.0)
+            euler_torques(c, phi, theta, phid, thetad, psid, phi_d, theta_d, pr, qr, gx, gy, &g,
+                          &tx, &ty);
+        else
+            reduced_torques(c, phi, theta, psi, bx, by, bz, pr, qr, rr, gx, gy, &g, &tx, &ty);
+        allocate3(c + K_MINV3 + 12 * (mode - 1), c[K_F_MAX], thrust, tx, ty, &g, res->f);
     }
     res->eta_des3 = mode == 0 ? yaw_ref_o : eta_o[2];
     if (g.raised) return NOT_MINE;

@@ -15,13 +15,15 @@ enum {
     K_FAULT_GAIN_SPIN, K_FAULT_GAIN_FADE, K_TILT_MAX, K_TILT_MAX_FAULT, K_TILT_RATE_MAX,
     K_LAMBDA_ATT, K_LAMBDA_YAW, K_KI_ATT, K_KI_YAW, K_INT_MAX_ATT, K_RHO_ATT, K_RHO_YAW,
     K_EPS_ATT, K_EPS_YAW, K_FAULT_LAW, K_RECOVER, K_GIVE_UP, K_FAULT_VERTICAL_WEIGHT,
-    K_ALARM_YAW_RELEASE, K_ALARM_LOWERING, K_PROBE_THRUST, K_LATENCY_COMP,
+    K_ALARM_YAW_RELEASE, K_ALARM_LOWERING, K_PROBE_THRUST, K_LATENCY_COMP, K_LAMBDA_RED,
+    K_RHO_RED, K_EPS_RED,
     K_MINV,                 /* 4 x 4, rows: rotors */
     K_PAIRS = K_MINV + 16,  /* per lost rotor: p1, p2, o, b_x, b_y, arm, arm_o */
     K_IN = K_PAIRS + 28,    /* eta, pos, eta_dot, vel, pos_ref, vel_ref, acc_ref, yaw_ref,
                                fault, rotor, alpha_hat */
     K_OUT = K_IN + 11,      /* thrust_cmd, mode, eta_des */
-    K_TABLES = K_OUT + 3    /* GAINS[1], GAINS[-1], DEGRADED[1], DEGRADED[-1]: rows, columns,
+    K_MINV3 = K_OUT + 3,    /* per lost rotor: the three kept, their 3 x 3 inverse */
+    K_TABLES = K_MINV3 + 48 /* GAINS[1], GAINS[-1], DEGRADED[1], DEGRADED[-1]: rows, columns,
                                the rows */
 };
 enum { I_ETA, I_POS, I_ETA_DOT, I_VEL, I_POS_REF, I_VEL_REF, I_ACC_REF, I_YAW_REF, I_FAULT,
@@ -112,6 +114,14 @@ void two_rotor_torques(const double *c, const Tables *t, double dt, long mode, d
                        double theta, double psi, double bx, double by, double bz, double pr,
                        double qr, double rr, double b1, double b2, double t_b, double t_a,
                        int degraded, double h_rot, Guard *g, double *u_b, double *u_a);
+void euler_torques(const double *c, double phi, double theta, double phid, double thetad,
+                   double psid, double phi_d, double theta_d, double pr, double qr, double gx,
+                   double gy, Guard *g, double *tx, double *ty);
+void reduced_torques(const double *c, double phi, double theta, double psi, double bx,
+                     double by, double bz, double pr, double qr, double rr, double gx,
+                     double gy, Guard *g, double *tx, double *ty);
+void allocate3(const double *keep_mi, double fmax, double thrust, double tx, double ty,
+               Guard *g, double *f);
 void allocate_a(double fmax, double need, double eff, double *fo, double *fl);
 void allocate2(double fmax, double thrust, double diff, double *f1, double *f2);
 

@@ -1,6 +1,7 @@
 /* quadfdi.components._native: the controller twin's fault laws (fault_laws.py's
- * two_rotor_collective, two_rotor_torques with axis_in_body, interp_row and predict, and
- * allocation.py's allocate_a and allocate2), for controller_step (_native_controller.c).
+ * two_rotor_collective, two_rotor_torques with axis_in_body, interp_row and predict,
+ * euler_torques and reduced_torques, and allocation.py's allocate3, allocate_a and allocate2),
+ * for controller_step (_native_controller.c).
  *
  * The same conventions: the same IEEE operations in the same order as the Python, libm's sin
  * and cos as Python's math module calls them; predict's complex numbers as CPython's complex
@@ -111,18 +112,27 @@ static void predict(double *na, double *nb, double *wa, double *wb, double t_a, 
     *na = m1.re, *nb = m1.im, *wa = w1.re, *wb = w1.im;
 }
 
+/* fault_laws.axis_in_body */
+static void axis_in_body(double phi, double theta, double psi, double bx, double by, double bz,
+                         Guard *g, double *n)
+{
+    double sp = M_SIN(g, phi), cp = M_COS(g, phi);
+    double st = M_SIN(g, theta), ct = M_COS(g, theta);
+    double ss = M_SIN(g, psi), cs = M_COS(g, psi);
+    n[0] = cs * ct * bx + ss * ct * by - st * bz;
+    n[1] = (cs * st * sp - ss * cp) * bx + (ss * st * sp + cs * cp) * by + ct * sp * bz;
+    n[2] = (cs * st * cp + ss * sp) * bx + (ss * st * cp - cs * sp) * by + ct * cp * bz;
+}
+
 /* fault_laws.two_rotor_torques: u_b, and u_a (degraded; else 0) */
 void two_rotor_torques(const double *c, const Tables *t, double dt, long mode, double phi,
                        double theta, double psi, double bx, double by, double bz, double pr,
                        double qr, double rr, double b1, double b2, double t_b, double t_a,
                        int degraded, double h_rot, Guard *g, double *u_b, double *u_a)
 {
-    /* axis_in_body(phi, theta, psi, bx, by, bz): its x and y */
-    double sp = M_SIN(g, phi), cp = M_COS(g, phi);
-    double st = M_SIN(g, theta), ct = M_COS(g, theta);
-    double ss = M_SIN(g, psi), cs = M_COS(g, psi);
-    double nx = cs * ct * bx + ss * ct * by - st * bz;
-    double ny = (cs * st * sp - ss * cp) * bx + (ss * st * sp + cs * cp) * by + ct * sp * bz;
+    double n[3];
+    axis_in_body(phi, theta, psi, bx, by, bz, g, n);
+    double nx = n[0], ny = n[1];
     double na = b2 * nx - b1 * ny, nb = b1 * nx + b2 * ny;
     double wa = b2 * pr - b1 * qr, wb = b1 * pr + b2 * qr;
     if (c[K_LATENCY_COMP] > 0 && dt > 0.0)
@@ -146,6 +156,94 @@ double two_rotor_collective(const double *c, double fx, double fy, double fz, do
         return py_max(0.0, dv(g, -(fx * zx + fy * zy + wv * fz * zz),
                               zx * zx + zy * zy + wv * zz * zz));
     return py_max(projected, zz >= 0.5 ? dv(g, -fz, zz) : -fz * py_max(zz, 0.0) * 4.0);
+}
+
+/* fault_laws.reduced_torques */
+void reduced_torques(const double *c, double phi, double theta, double psi, double bx,
+                     double by, double bz, double pr, double qr, double rr, double gx,
+                     double gy, Guard *g, double *tx, double *ty)
+{
+    double n[3];
+    axis_in_body(phi, theta, psi, bx, by, bz, g, n);
+    double nx = n[0], ny = n[1], nz = py_max(n[2], 0.2);
+    double lam = c[K_LAMBDA_RED];
+    double p_d = dv(g, nx * rr - lam * ny, nz);
+    double q_d = dv(g, ny * rr + lam * nx, nz);
+    double nxd = ny * rr - nz * qr;
+    double nyd = nz * pr - nx * rr;
+    double pd_dot = dv(g, nxd * rr - lam * nyd, nz);
+    double qd_dot = dv(g, nyd * rr + lam * nxd, nz);
+    double s1 = pr - p_d;
+    double s2 = qr - q_d;
+    double wdx = pd_dot - lam * s1 - c[K_RHO_RED] * sig(g, s1, c[K_EPS_RED]);
+    double wdy = qd_dot - lam * s2 - c[K_RHO_RED] * sig(g, s2, c[K_EPS_RED]);
+    *tx = c[K_JX] * wdx + gx + c[K_DRAG_P] * pr;
+    *ty = c[K_JY] * wdy + gy + c[K_DRAG_Q] * qr;
+}
+
+/* fault_laws.euler_torques */
+void euler_torques(const double *c, double phi, double theta, double phid, double thetad,
+                   double psid, double phi_d, double theta_d, double pr, double qr, double gx,
+                   double gy, Guard *g, double *tx, double *ty)
+{
+    double la = c[K_LAMBDA_ATT], ra = c[K_RHO_ATT], ea = c[K_EPS_ATT];
+    double e1 = phi - phi_d, e2 = theta - theta_d;
+    double d1 = psid * theta_d, d2 = -psid * phi_d;
+    double ed1 = phid - d1, ed2 = thetad - d2;
+    double s1 = ed1 + la * e1;
+    double s2 = ed2 + la * e2;
+    double a1 = -psid * psid * phi_d - la * ed1 - ra * sig(g, s1, ea);
+    double a2 = -psid * psid * theta_d - la * ed2 - ra * sig(g, s2, ea);
+    /* hdot_omega(phi, theta, phid, thetad, psid): its first two rows */
+    double ct = M_COS(g, theta), tt = M_TAN(g, theta);
+    double h1 = phid * thetad * tt + dv(g, thetad * psid, ct);
+    double h2 = -phid * psid * ct;
+    double wd[3];
+    body_rates(g, phi, theta, a1 - h1, a2 - h2, 0.0, wd);
+    *tx = c[K_JX] * wd[0] + gx + c[K_DRAG_P] * pr;
+    *ty = c[K_JY] * wd[1] + gy + c[K_DRAG_Q] * qr;
+}
+
+/* allocation.allocate3, keep_mi: the three kept rotors and their 3 x 3 inverse */
+void allocate3(const double *keep_mi, double fmax, double thrust, double tx, double ty,
+               Guard *g, double *f)
+{
+    const double *mi = keep_mi + 3;
+    for (int r = 0; r < 3; r++) {
+        const double *row = mi + 3 * r;
+        if (fabs(row[0]) < 1e-12) {
+            double c1 = row[1], c2 = row[2];
+            double b = c1 * tx + c2 * ty;
+            double target = py_min(py_max(b, 0.0), fmax);
+            if (target != b) {
+                double k = dv(g, target - b, c1 * c1 + c2 * c2);
+                tx = tx + k * c1, ty = ty + k * c2;
+            }
+        }
+    }
+    double k = 1.0, t_ok = thrust;
+    for (int n = 0; n < 12; n++) {
+        double lo = -Py_HUGE_VAL, hi = Py_HUGE_VAL;
+        for (int r = 0; r < 3; r++) {
+            const double *row = mi + 3 * r;
+            double ai = row[0];
+            if (fabs(ai) < 1e-12) continue;
+            double bi = k * (row[1] * tx + row[2] * ty);
+            lo = py_max(lo, dv(g, -bi, ai));
+            hi = py_min(hi, dv(g, fmax - bi, ai));
+        }
+        if (lo <= hi) {
+            t_ok = py_min(py_max(thrust, lo), hi);
+            break;
+        }
+        k *= 0.7;
+    }
+    f[0] = f[1] = f[2] = f[3] = 0.0;
+    for (int r = 0; r < 3; r++) {
+        const double *row = mi + 3 * r;
+        f[(int)keep_mi[r]] = py_min(py_max(row[0] * t_ok + k * (row[1] * tx + row[2] * ty), 0.0),
+                                    fmax);
+    }
 }
 
 /* allocation.allocate_a */

@@ -78,16 +78,17 @@ CONTROLLER_PARAMS = (
     "fault_gain_spin", "fault_gain_fade", "tilt_max", "tilt_max_fault", "tilt_rate_max",
     "lambda_att", "lambda_yaw", "ki_att", "ki_yaw", "int_max_att", "rho_att", "rho_yaw", "eps_att",
     "eps_yaw", "fault_law", "recover", "give_up", "fault_vertical_weight", "alarm_yaw_release",
-    "alarm_lowering", "probe_thrust", "latency_comp")
+    "alarm_lowering", "probe_thrust", "latency_comp", "lambda_red", "rho_red", "eps_red")
 _CONTROLLER_INTS = ("fault_law", "alarm_yaw_release", "latency_comp")
 
 
-def controller_constants(p, minv, pairs, inputs, outputs):
-    """``controller_step``'s constants, as native doubles (bytes, read in place): their count,
-    the parameters :data:`CONTROLLER_PARAMS` of ``p``, the inverse mixer ``minv`` (4 x 4), the
-    rotor pairs of :func:`.allocation.pair_axes` (4 x 7), the offsets of the inputs (eta, pos,
-    eta_dot, vel, pos_ref, vel_ref, acc_ref, yaw_ref, fault, rotor, alpha_hat) and of the
-    outputs (thrust_cmd, mode, eta_des), then the two-rotor gain tables GAINS[1], GAINS[-1],
+def controller_constants(p, minv, minv3, pairs, inputs, outputs):
+    """``controller_step``'s constants, as native doubles (bytes): their count, the parameters
+    :data:`CONTROLLER_PARAMS` of ``p``, the inverse mixers of :func:`.allocation.inverse_mixers`
+    ``minv`` (4 x 4), the rotor pairs of :func:`.allocation.pair_axes` (4 x 7), the offsets of
+    the inputs (eta, pos, eta_dot, vel, pos_ref, vel_ref, acc_ref, yaw_ref, fault, rotor,
+    alpha_hat) and of the outputs (thrust_cmd, mode, eta_des), per lost rotor the three kept
+    and their 3 x 3 inverse of ``minv3``, then the two-rotor gain tables GAINS[1], GAINS[-1],
     DEGRADED[1], DEGRADED[-1] (:mod:`.controller_gains`; each its rows, its columns, the rows).
     None where a parameter is not of its type (a Real given as an int passes through the
     Python's outputs as an int: the twin would not)."""
@@ -106,6 +107,8 @@ def controller_constants(p, minv, pairs, inputs, outputs):
         "eta", "pos", "eta_dot", "vel", "pos_ref", "vel_ref", "acc_ref", "yaw_ref", "fault",
         "rotor", "alpha_hat")]
     values += [float(outputs.thrust_cmd), float(outputs.mode), float(outputs.eta_des)]
+    for keep, mi in minv3:
+        values += [float(i) for i in keep] + [v for row in mi for v in row]
     for table in (GAINS[1.0], GAINS[-1.0], DEGRADED[1.0], DEGRADED[-1.0]):
         values += [float(len(table)), float(len(table[0]))] + [v for row in table for v in row]
     return array("d", [float(len(values) + 1)] + values).tobytes()

@@ -117,7 +117,8 @@ class Controller(Component):
         # per lost rotor: the other diagonal's two rotors, their torque axis b and arm
         self._pairs = pair_axes(p.l_w, p.l_l)
         # the compiled twin's constants (None: its parameters are not its types; the Python)
-        self._flat = compiled.controller_constants(p, self._minv, self._pairs, IN, OUT)
+        self._flat = compiled.controller_constants(p, self._minv, self._minv3, self._pairs, IN,
+                                                  OUT)
         self.mode = 0
         self.reset()
 

@@ -2,9 +2,10 @@
 its Python (``Controller.step``): two controllers stepped side by side on the same random
 inputs, one with the twin and one in Python, have the same outputs and the same state, bit for
 bit and type for type, at every step, through normal mode, the alarm, isolations, the degraded
-mode, give-ups, clears and changes of step size; the twin takes exactly the steps it says it
-covers, and the Python the others, on the same state; a closed-loop flight with a total loss
-is the same with and without the twins."""
+mode, give-ups, clears and changes of step size, with each of the three fault laws; the twin
+takes every step of finite inputs and leaves to the Python, unchanged, the state of a step it
+does not take; twin and Python steps alternate on one state; a closed-loop flight with a total
+loss is the same with and without the twins."""
 from __future__ import annotations
 
 import dataclasses
@@ -120,11 +121,6 @@ def flight_inputs(rng, u, fault, isolated, rotor, alpha, k):
     u[IN.alpha_hat + rotor - 1] = alpha + rng.gauss(0.0, 0.02)
 
 
-def covered(c, mode_after):
-    """Whether the twin's stage takes this step (see _native_controller.c)."""
-    return mode_after == 0 or c.params.fault_law == 2
-
-
 @pytest.mark.parametrize("name", list(CONTROLLERS))
 def test_controller_twin_is_the_python_bit_for_bit(name, monkeypatch):
     p = CONTROLLERS[name]
@@ -146,12 +142,11 @@ def test_controller_twin_is_the_python_bit_for_bit(name, monkeypatch):
             assert canon(twin.y) == canon(python.y), (k, u)
             assert canon(twin.get_state()) == canon(python.get_state()), (k, u)
             assert twin._err == python._err and twin._att_next == python._att_next
-            assert spy.taken[-1] == covered(twin, twin.mode), (k, twin.mode)
+            assert spy.taken[-1], (k, twin.mode)  # the twin took it: finite inputs
             modes.add(twin.mode)
             k, t = k + 1, t + dt
     assert len(spy.taken) == k
     assert 0 in modes and len(modes) >= 3, modes  # normal mode and fault modes both flown
-    assert sum(spy.taken) > k // 3
 
 
 def test_twin_and_python_steps_alternate_on_one_state(monkeypatch):
@@ -216,7 +211,7 @@ def test_a_real_given_as_an_int_leaves_the_controller_to_its_python():
 def test_a_flight_with_a_total_loss_is_the_same_with_and_without_the_twins(monkeypatch):
     """The closed loop of every component, in-process, through the loss of rotor 2 at 3 s:
     every output of every step has the same bits with the components stepping their Python;
-    the controller's twin took the steps before the isolation."""
+    the controller's twin took every step."""
     from quadfdi.orchestrator.observers import Recorder
     from quadfdi.orchestrator.paths import SCENARIO_DIR
     from quadfdi.orchestrator.run import build_master
@@ -235,4 +230,4 @@ def test_a_flight_with_a_total_loss_is_the_same_with_and_without_the_twins(monke
         tables.append([[struct.pack("<d", v) for v in c.tolist()] for c in rec.columns()])
         monkeypatch.setattr(compiled, "twins", TWINS)
     assert len(tables[0][0]) == 4001 and tables[0] == tables[1]
-    assert sum(spy.taken) >= 3000
+    assert len(spy.taken) == 4000 and all(spy.taken)
