@@ -33,9 +33,10 @@ def export(ref: str, dest: Path) -> Path:
 
 
 def _build_twins(pkg: Path) -> None:
-    """The exported tree's compiled twins (``components/_native.c``, when it has them), built in
-    place with that tree's pyproject.toml settings, as its installation would: without them a
-    tree that has them would be measured running its Python."""
+    """The exported tree's compiled twins (``components/_native.c``, when it has them, with the
+    other sources its pyproject.toml names), built in place with that tree's pyproject.toml
+    settings, as its installation would: without them a tree that has them would be measured
+    running its Python."""
     import tomllib
 
     source = pkg / "components" / "_native.c"
@@ -45,7 +46,7 @@ def _build_twins(pkg: Path) -> None:
     ext = config["tool"]["setuptools"]["ext-modules"][0]
     code = ("from setuptools import Extension, setup\n"
             f"setup(name='twins', ext_modules=[Extension('components._native', "
-            f"['components/_native.c'], py_limited_api=True, "
+            f"{ext.get('sources', ['components/_native.c'])!r}, py_limited_api=True, "
             f"extra_compile_args={ext.get('extra-compile-args', [])!r})], "
             "script_args=['-q', 'build_ext', '--inplace'])\n")
     subprocess.run([sys.executable, "-c", code], cwd=pkg, check=True, capture_output=True)
