@@ -54,12 +54,13 @@ static int py_hypot(double x, double y, double *out)
 #define FAILED (-1) /* a Python error set: the arguments are not the controller's */
 
 /* a finite float, or an int whose double is exact (|v| <= 2**53: Python's arithmetic and
-   comparisons of it are the double's) */
+   comparisons of it are the double's); not their subclasses (bool, numpy's float64: their
+   arithmetic in Python gives their own types, which the twin's outputs would not have) */
 static int number(PyObject *o, double *v)
 {
-    if (PyFloat_Check(o)) {
+    if (PyFloat_CheckExact(o)) {
         *v = PyFloat_AsDouble(o);
-    } else if (PyLong_Check(o)) {
+    } else if (PyLong_CheckExact(o)) {
         *v = PyLong_AsDouble(o);
         if (*v == -1.0 && PyErr_Occurred()) {
             PyErr_Clear();
@@ -106,7 +107,7 @@ static int step_constant(PyObject *o, double *v, int *none)
 
 static int small_int(PyObject *o, long lo, long hi, long *v)
 {
-    if (!PyLong_Check(o)) return NOT_MINE;
+    if (!PyLong_CheckExact(o)) return NOT_MINE;
     int overflow = 0;
     *v = PyLong_AsLongAndOverflow(o, &overflow);
     if (*v == -1 && PyErr_Occurred()) return FAILED;

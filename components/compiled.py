@@ -1,6 +1,8 @@
 """The components' compiled twins: pure dynamics functions written out a second time in C
-(``components/_native.c``), operation for operation, so that they return the very same doubles
-as the Python (tests/test_native.py compares them bit for bit).
+(``components/_native.c``; the controller's in ``_native_controller.c`` and
+``_native_fault_laws.c``), operation for operation, so that they return the very same doubles
+as the Python (tests/test_native.py and tests/test_native_controller.py compare them bit for
+bit).
 
 The package's installation builds them where a C compiler is (pyproject.toml, ext-modules), and
 the FMUs ship them beside the Python; where they are missing (no compiler, another platform) the
@@ -17,7 +19,16 @@ even where the twins are built (to measure them, or to rule them out).
   drift, white noise), with CPython's ``random.Random.gauss`` written out in C on each
   generator's own ``random()``. Python's ``random`` module is part of the interpreter, not of
   this project, so the twin is used only where it agrees with the running interpreter's
-  ``gauss``, checked at import on 64 draws and the generator's state (:data:`GAUSS_AGREES`).
+  ``gauss``, checked at import on 64 draws and the generator's state (:data:`GAUSS_AGREES`);
+* ``controller_step``: the whole of :meth:`.controller.Controller.step` (the filters, the
+  desired force, normal mode with the alarm's yaw release and lowering and the tilt-rate
+  limit, the fault modes of every ``fault_law`` with their allocations, the step's tail), on
+  the controller's state passed in (its lists ``y``, ``integ``, ``_err`` and ``motors``
+  changed in place, the rest returned), with the constants of :func:`controller_constants`.
+  It returns None, having changed nothing, for a step it does not take (an input that is not a
+  finite float or an int within 2**53, a step where the Python would raise): the Python takes
+  that step on the same state, so the two can alternate. ``math.hypot`` is called in Python
+  (CPython 3.11's is its own algorithm, not libm's).
 """
 from __future__ import annotations
 

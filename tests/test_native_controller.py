@@ -15,6 +15,7 @@ import shutil
 import struct
 import types
 
+import numpy
 import pytest
 
 from quadfdi.components import compiled
@@ -170,9 +171,9 @@ def test_twin_and_python_steps_alternate_on_one_state(monkeypatch):
 
 
 def test_the_twin_leaves_to_the_python_what_it_does_not_take(monkeypatch):
-    """Inputs that are not finite numbers, ints beyond 2**53, a state set from outside with an
-    unknown rotor: the twin returns None and changes nothing, and the step is the Python's
-    (its error where it raises one)."""
+    """Inputs that are not finite numbers, ints beyond 2**53, a bool, a numpy float (whose
+    arithmetic in Python keeps its type): the twin returns None and changes nothing, and the
+    step is the Python's (its error where it raises one)."""
     c = Controller()
     c.step(0.0, 0.001)
 
@@ -186,7 +187,8 @@ def test_the_twin_leaves_to_the_python_what_it_does_not_take(monkeypatch):
 
     assert attempt(list(c.u)) is not None
     for i, bad in ((IN.fault, math.nan), (IN.rotor, math.inf), (IN.eta + 2, math.inf),
-                   (IN.pos, math.nan), (IN.yaw_ref, 2 ** 60), (IN.vel, "1.0")):
+                   (IN.pos, math.nan), (IN.yaw_ref, 2 ** 60), (IN.vel, "1.0"),
+                   (IN.vel, numpy.float64(0.5)), (IN.fault, True)):
         u = list(c.u)
         u[i] = bad
         assert attempt(u) is None, (i, bad)
