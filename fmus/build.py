@@ -211,7 +211,7 @@ def _contents(name: str) -> dict:
 
 
 def _compiled_components() -> list[Path]:
-    """The components' compiled module (``components/_native.c``, built by the package's
+    """The components' compiled module (``components/_native*.c``, built by the package's
     installation where a C compiler is), when it is there: the FMU ships it beside the Python
     and a host of the same platform steps the compiled functions; elsewhere the import fails
     and the component runs its Python (the same doubles either way)."""
