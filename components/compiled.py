@@ -26,9 +26,9 @@ even where the twins are built (to measure them, or to rule them out).
   the controller's state passed in (its lists ``y``, ``integ``, ``_err`` and ``motors``
   changed in place, the rest returned), with the constants of :func:`controller_constants`.
   It returns None, having changed nothing, for a step it does not take (an input that is not a
-  finite float or an int within 2**53, not their subclasses, a step where the Python would raise): the Python takes
-  that step on the same state, so the two can alternate. ``math.hypot`` is called in Python
-  (CPython 3.11's is its own algorithm, not libm's).
+  finite float or an int within 2**53, not their subclasses, a step where the Python would
+  raise): the Python takes that step on the same state, so the two can alternate.
+  ``math.hypot`` is called in Python (CPython 3.11's is its own algorithm, not libm's).
 """
 from __future__ import annotations
 
