@@ -5,13 +5,21 @@ of :func:`.plots.write_plots` (about 1.1 s) used to run one after the other, and
 writing of results.csv: together more than a third of a 20 s flight's stepping. A
 :class:`PlotProcess` started before the master steps is a child process (a fresh interpreter
 that inherits nothing from a process holding FMU instances) that imports matplotlib
-and the plot module while the run steps, then waits. After the run :meth:`PlotProcess.submit`
-sends it the recorded columns through a pipe, the caller writes results.csv meanwhile, and the
-child draws the figures in two forked halves (:data:`HALVES`) at once. The figures are drawn by
-the same code with the same matplotlib as in the caller, so the files are the same bytes
+and the plot module while the run steps. Started with the layout (``PlotProcess(layout)``: the
+arguments known before the run, the title and the planned time axis), it also builds the
+figures without their data (:class:`.plots.Layout`) and draws them once, then waits. After the
+run :meth:`PlotProcess.submit` sends it the recorded columns through a pipe, the caller writes
+results.csv meanwhile, and the child adds the data and draws the figures in two forked halves
+(:data:`HALVES`) at once, and exits as soon as it has answered. The figures are drawn by the
+same code with the same matplotlib as in the caller, so the files are the same bytes
 (tests/test_plots_process.py). Whatever goes wrong in the helper (it could not start, died, or
 raised), :meth:`PlotProcess.result` returns None and the caller draws in its own process: the
-plots never go missing because of it.
+plots never go missing because of it; a layout it could not build is built by the job.
+
+The layout drawn beforehand leaves 0.56 s of the five figures' 0.75-0.95 s of CPU (a 30 s
+flight) to after the run, and the exit without the interpreter's teardown saves its 0.25 s: the
+wait after a 30 s flight went from 0.76-1.03 s to 0.34-0.65 s (fastest of 4 runs, in 3 rounds
+on the shared machine, /tmp harness: 3 s of one busy core, then the job).
 """
 from __future__ import annotations
 
@@ -74,7 +82,10 @@ class PlotProcess:
     the caller's main module again, which re-runs a script without a ``__main__`` guard); the
     job goes to its stdin and the answer comes back on its stdout, both pickled."""
 
-    def __init__(self):
+    def __init__(self, layout: dict | None = None):
+        """``layout``: the arguments of :class:`.plots.Layout` for the figures of the job to
+        come, sent at once: the helper builds them (and draws them once, empty) while the run
+        steps."""
         self._proc = None
         # one thread per library pool: the helper forks (a BLAS pool would not survive it)
         env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1",
@@ -87,19 +98,30 @@ class PlotProcess:
                 env=env)
         except OSError:  # no helper: the caller draws itself
             self._proc = None
+        if layout is not None:
+            self._send(("layout", layout))
+
+    def _send(self, message) -> bool:
+        if self._proc is None:
+            return False
+        try:
+            pickle.dump(message, self._proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)
+            self._proc.stdin.flush()
+            return True
+        except (OSError, ValueError, pickle.PicklingError):
+            self.close()
+            return False
 
     def submit(self, function: str, recorder, out: str | Path, *,
                columns: list[str] | None = None, **kwargs: Any) -> bool:
         """Send the job ``plots.<function>(recorder, out, **kwargs)`` with the recorded
         ``columns`` it reads (default all); False if the helper is gone (then draw here)."""
-        if self._proc is None:
+        if not self._send((function, RecordedColumns(recorder, columns), str(out), kwargs)):
             return False
         try:
-            pickle.dump((function, RecordedColumns(recorder, columns), str(out), kwargs),
-                        self._proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)
             self._proc.stdin.close()
             return True
-        except (OSError, ValueError, pickle.PicklingError):
+        except OSError:
             self.close()
             return False
 
@@ -143,23 +165,39 @@ class PlotProcess:
 
 
 def serve() -> None:
-    """The helper: import while the parent steps, then draw the one job read from stdin and
-    write the answer to stdout."""
+    """The helper: import while the parent steps, build and draw once the layout if one comes
+    first, then draw the one job read from stdin and write the answer to stdout.
+
+    It ends with ``os._exit``: the interpreter's teardown of matplotlib and the figures (about
+    0.25 s on the project's machine) came after the answer, and the run waited for it (the
+    answer is read at the end of stdout, and the process is reaped)."""
     from . import plots
 
     from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: F401 - loaded now
     from matplotlib.figure import Figure  # noqa: F401
 
-    data = sys.stdin.buffer.read()
-    if not data:
-        return  # the run ended without plots
+    stdin, layout = sys.stdin.buffer, None
     try:
-        function, rec, out, kwargs = pickle.loads(data)
+        message = pickle.load(stdin)
+        if message[0] == "layout":
+            try:
+                layout = plots.Layout(**message[1])
+                layout.warm()
+            except Exception:  # noqa: BLE001 - the job then builds its own figures
+                layout = None
+            message = pickle.load(stdin)
+    except EOFError:
+        os._exit(0)  # the run ended without plots
+    try:
+        function, rec, out, kwargs = message
+        if layout is not None and function == "write_plots":
+            kwargs = dict(kwargs, layout=layout)
         answer = ("ok", [str(p) for p in _draw(plots, function, rec, out, kwargs)])
     except BaseException as e:  # noqa: BLE001 - reported to the parent, which draws itself
         answer = ("error", "".join(traceback.format_exception_only(type(e), e)).strip())
     sys.stdout.buffer.write(pickle.dumps(answer))
     sys.stdout.buffer.flush()
+    os._exit(0)
 
 
 def _draw(plots, function: str, rec, out: str, kwargs: dict) -> list:

@@ -169,7 +169,10 @@ def run_scenario(path: str | Path, engine: str = "inprocess", out: str | Path | 
     if out is not None and plots and quadrotor:
         from .plot_process import PlotProcess, worth_it
 
-        helper = PlotProcess() if worth_it() else None
+        start = master.start_time  # the figures are built while the master steps
+        layout = dict(title=_title(scenario, path),
+                      span=(start, start + scenario.n_steps * scenario.step_size))
+        helper = PlotProcess(layout) if worth_it() else None
     try:
         result: RunResult = master.run(scenario.n_steps, scenario.events, observers)
         return _finish(path, out, plots, scenario, result, master, engine, method, summary,
@@ -198,7 +201,7 @@ def _finish(path, out, plots, scenario, result, master, engine, method, summary,
     report["step_size"] = scenario.step_size
     if out is not None:
         files = ["results.csv", "summary.json"]
-        title = scenario.description or Path(path).stem
+        title = _title(scenario, path)
         job = {}
         if plots and quadrotor:
             job = dict(waypoints=waypoints,
@@ -223,6 +226,10 @@ def _finish(path, out, plots, scenario, result, master, engine, method, summary,
         report["files"] = files
         write_summary(report, out / "summary.json")
     return report
+
+
+def _title(scenario: Scenario, path) -> str:
+    return scenario.description or Path(path).stem
 
 
 def _waypoints(traj_params) -> list | None:

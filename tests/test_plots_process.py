@@ -1,6 +1,8 @@
-"""The plots drawn by a helper process (:mod:`quadfdi.orchestrator.plot_process`): the same
-files, byte for byte, as drawn in the run's own process; and when the helper cannot start, dies
-or fails, the run draws them itself and says so, never leaving one out nor a process behind."""
+"""The plots drawn by a helper process (:mod:`quadfdi.orchestrator.plot_process`), on the
+figures it built while the run stepped: the same files, byte for byte, as drawn in the run's own
+process; when the helper cannot start, dies (at the layout or after) or fails, the run draws
+them itself and says so, never leaving one out nor a process behind; a layout the helper cannot
+build leaves the figures to its job."""
 from __future__ import annotations
 
 import json
@@ -67,11 +69,17 @@ def test_the_helper_draws_the_same_bytes(scenario, drawn_here, tmp_path, capsys)
     assert _children() <= before
 
 
-@pytest.mark.parametrize("broken", ["cannot start", "dies", "raises", "hangs"])
+@pytest.mark.parametrize("broken", ["cannot start", "dies at the layout", "dies", "raises",
+                                    "hangs"])
 def test_a_broken_helper_leaves_the_plots_to_the_run(scenario, drawn_here, tmp_path, capsys,
                                                      monkeypatch, broken):
     if broken == "cannot start":
         monkeypatch.setattr(sys, "executable", str(tmp_path / "no-such-python"))
+    elif broken == "dies at the layout":  # gone before the job: the job cannot be sent
+        real = pp.subprocess.Popen
+        monkeypatch.setattr(pp.subprocess, "Popen", lambda cmd, **kw: real(
+            [cmd[0], "-c", "import pickle, sys; pickle.load(sys.stdin.buffer); sys.exit(3)"],
+            **kw))
     elif broken == "dies":
         real = pp.subprocess.Popen
         monkeypatch.setattr(pp.subprocess, "Popen", lambda cmd, **kw: real(
@@ -92,9 +100,25 @@ def test_a_broken_helper_leaves_the_plots_to_the_run(scenario, drawn_here, tmp_p
     for name in FIGURES:
         assert (tmp_path / name).read_bytes() == drawn_here[name], name
     err = capsys.readouterr().err
-    if broken != "cannot start":
+    if broken not in ("cannot start", "dies at the layout"):
         assert "plots drawn in this process" in err
         assert {"dies": "exit 3", "raises": "boom", "hangs": "more than 1 s"}[broken] in err
+    assert _children() <= before
+
+
+def test_a_layout_the_helper_cannot_build_leaves_it_to_the_job(scenario, drawn_here, tmp_path,
+                                                                capsys, monkeypatch):
+    class BadLayout(pp.PlotProcess):
+        def __init__(self, layout=None):
+            super().__init__({"no such argument": 1})
+
+    monkeypatch.setattr(pp, "PlotProcess", BadLayout)
+    before = _children()
+    rep = run_scenario(scenario, engine="inprocess", out=tmp_path, quiet=True)
+    assert rep["files"] == ["results.csv", "summary.json", *FIGURES]
+    for name in FIGURES:
+        assert (tmp_path / name).read_bytes() == drawn_here[name], name
+    assert "drawn in this process" not in capsys.readouterr().err  # the helper still drew
     assert _children() <= before
 
 
