@@ -33,6 +33,7 @@ __all__ = ["ENABLED", "JacobiKernel", "jacobi_kernel"]
 ENABLED = _kernel is not None and os.environ.get("QUADFDI_NATIVE", "1") != "0"
 
 _FAMILY = ("Real", "Integer")
+_WRAPPED = frozenset({"do_step", "get_all_outputs", "set_inputs"})
 
 
 class JacobiKernel:
@@ -75,12 +76,15 @@ def jacobi_kernel(slaves: Sequence, stepping: Sequence, reading: Sequence,
     """The kernel for a single-rate Jacobi step of ``slaves`` as :meth:`.Master._schedule`
     lays it out (``stepping``: (index, do_step, factor), ``reading``: (index, get), ``copying``:
     (destination, [(source, output)], input indices, set_inputs)); None where it does not apply
-    (not built or switched off, a slave that is not an FMU, a Boolean or String output or
-    connection)."""
+    (not built or switched off, a slave that is not an FmuSlave or whose calls are wrapped, a
+    Boolean or String output or connection)."""
     from .slaves.fmu import FmuSlave
 
     n = len(slaves)
-    if not ENABLED or not all(type(s) is FmuSlave for s in slaves):
+    # an FmuSlave as it is: one whose calls were wrapped on the instance (a test's, a
+    # benchmark's timer) keeps them, stepped through its Python
+    if not ENABLED or not all(type(s) is FmuSlave and not _WRAPPED.intersection(vars(s))
+                              for s in slaves):
         return None
     if [w for w, _, f in stepping] != list(range(n)) or any(f != 1 for _, _, f in stepping) \
             or [w for w, _ in reading] != list(range(n)):

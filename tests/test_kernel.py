@@ -169,3 +169,24 @@ def test_the_quadrotor_steps_with_the_kernel_after_its_fault(tmp_path, monkeypat
         "events": [{"time": 0.04, "variable": "alpha[2]", "value": 1.0}]}, sc.system_path)
     same(fast, slow)
     assert fast["kernel_steps"] == 80
+
+
+def test_a_slave_whose_calls_are_wrapped_keeps_them(numeric_fmu, tmp_path, monkeypatch):
+    """A timer or a fault injected on one FmuSlave's do_step is honoured: the master steps
+    that system through the slaves' Python."""
+    from quadfdi.orchestrator.run import build_master
+    from quadfdi.orchestrator.scenario import load_scenario
+
+    system = write_system(tmp_path / "sys", numeric_fmu)
+    path = tmp_path / "scenario.json"
+    path.write_text(json.dumps({"system": str(system), "end": 0.5}))
+    sc = load_scenario(path)
+    m = build_master(sc, engine="cosim")
+    calls = []
+    step = m.slaves[1].do_step
+    m.slaves[1].do_step = lambda t, h: (calls.append(t), step(t, h))
+    built = []
+    make = kernel.jacobi_kernel
+    monkeypatch.setattr(master, "jacobi_kernel", lambda *a: built.append(make(*a)) or built[-1])
+    assert m.run(sc.n_steps, sc.events, []).status == "completed"
+    assert built == [None] and len(calls) == 5
