@@ -16,10 +16,11 @@ same code with the same matplotlib as in the caller, so the files are the same b
 raised), :meth:`PlotProcess.result` returns None and the caller draws in its own process: the
 plots never go missing because of it; a layout it could not build is built by the job.
 
-The layout drawn beforehand leaves 0.56 s of the five figures' 0.75-0.95 s of CPU (a 30 s
-flight) to after the run, and the exit without the interpreter's teardown saves its 0.25 s: the
-wait after a 30 s flight went from 0.76-1.03 s to 0.34-0.65 s (fastest of 4 runs, in 3 rounds
-on the shared machine, /tmp harness: 3 s of one busy core, then the job).
+The layout drawn beforehand leaves 0.5 s of the five figures' 0.75-0.95 s of CPU (a 30 s
+flight) to after the run, 0.25 s a half, and the exit without the interpreter's teardown saves
+its 0.25 s: the wait after a 30 s flight went from 0.71-0.98 s to 0.30-0.53 s (fastest of 4
+runs, in 3 rounds on the shared machine: 3 s of one busy core, then the job of a recorded 30 s
+flight); about 0.04 s of it is the job's transfer and unpickling, the rest the halves.
 """
 from __future__ import annotations
 
@@ -37,11 +38,11 @@ __all__ = ["PlotProcess", "RecordedColumns", "HALVES", "TIMEOUT", "worth_it"]
 #: under a second: a helper this late is stuck, and the run draws the plots itself)
 TIMEOUT = 120.0
 
-#: the figures of write_plots in two groups of about the same drawing time (0.6-0.7 s each on
-#: the project's machine for a 30 s flight), one per process; the caller writes results.csv
-#: (0.35 s) meanwhile
-HALVES = (("flight_path.png", "fault_flags.png", "thrust_yaw.png"),
-          ("residuals.png", "fault_estimates.png"))
+#: the figures of write_plots in two groups of about the same drawing time after the run, one
+#: per process: CPU s on a warmed layout for a 30 s flight, flight_path 0.11 + fault_estimates
+#: 0.08 + thrust_yaw 0.06, and residuals 0.20 + fault_flags 0.05
+HALVES = (("flight_path.png", "fault_estimates.png", "thrust_yaw.png"),
+          ("fault_flags.png", "residuals.png"))
 
 
 def worth_it() -> bool:

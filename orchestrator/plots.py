@@ -44,8 +44,14 @@ PANELS_PER_FIGURE = 8
 MAX_FIGURES = 8
 _LOST = 0.99
 _DPI = 110
+# zlib's fastest level: the PNG of the five figures of a 30 s flight in 0.086 s of CPU instead of
+# 0.122 s (Pillow's default, 6), 8 % larger files (512 kB instead of 473); the same bytes for the
+# same figure
+_PNG = {"compress_level": 1}
 # per line: the panels are about 750 px wide (6.8 in at 110 dpi), so 1000 buckets of a min and
-# a max give every pixel column its extremes; more points only cost drawing time
+# a max give every pixel column its extremes; more points only cost drawing time, fewer leave
+# slits in a dense band (1500: twice the pixels that differ from all samples drawn, for 0.025 s
+# of the residues' 0.2 s)
 _MAX_POINTS = 2000
 
 
@@ -254,7 +260,7 @@ def write_plots(rec: Recorder, out: str | Path, *,
 
     def save(fig, name: str) -> None:
         path = out / name
-        fig.savefig(path, dpi=_DPI)
+        fig.savefig(path, dpi=_DPI, pil_kwargs=_PNG)
         written.append(path)
 
     # flight path
@@ -390,6 +396,6 @@ def write_signal_plots(rec: Recorder, out: str | Path, *, title: str = "") -> li
         if title:
             fig.suptitle(title, fontsize=10)
         path = out / f"outputs_{page // PANELS_PER_FIGURE + 1}.png"
-        fig.savefig(path, dpi=_DPI)
+        fig.savefig(path, dpi=_DPI, pil_kwargs=_PNG)
         written.append(path)
     return written
