@@ -81,7 +81,7 @@ class PlotProcess:
 
     The helper is ``python -c`` of :func:`serve` (not multiprocessing: its ``spawn`` would import
     the caller's main module again, which re-runs a script without a ``__main__`` guard); the
-    job goes to its stdin and the answer comes back on its stdout, both pickled."""
+    layout and the job go to its stdin and the answer comes back on its stdout, all pickled."""
 
     def __init__(self, layout: dict | None = None):
         """``layout``: the arguments of :class:`.plots.Layout` for the figures of the job to

@@ -18,10 +18,13 @@ global backend change).
 A 30 s flight at 1 ms (30,000 samples a column) took 0.94 s of CPU for the five figures on the
 project's machine: 0.26 s building them (figure, panels, plot calls), 0.47 s of Agg drawing,
 0.12 s of PNG. The columns are read as the recorder's float arrays (``array``), never as lists
-turned back into arrays (0.1-0.2 s of the building); and whatever does not need the recording
-is a :class:`Layout` (figures, panels, labels, titles, fixed limits), which the helper process
-of :mod:`.plot_process` builds and draws once while the run steps: its first drawing makes the
-tick objects and the text metrics of the labels, which the drawing after the run reuses.
+turned back into arrays (0.15-0.2 s of the building), the PNG is written at zlib's fastest
+level, and whatever does not need the recording is a :class:`Layout` (figures, panels, labels,
+titles, fixed limits), which the helper process of :mod:`.plot_process` builds and draws once
+while the run steps: that drawing makes the tick objects and the text metrics of the labels,
+which the drawing after the run reuses. After the run 0.5 s of CPU remain: 0.05 s adding the
+data, 0.38 s of Agg drawing (the lines, 0.1 s of it for the residues' 15 envelopes, and the
+tick labels' glyphs) and 0.09 s of PNG.
 """
 from __future__ import annotations
 
@@ -197,7 +200,7 @@ class Layout:
                 fig.suptitle(title, fontsize=10)
             if span is not None:
                 margin = 0.05 * (span[1] - span[0])  # the autoscaling's axes.xmargin
-                timed[0].set_xlim(span[0] - margin, span[1] + margin)
+                timed[0].set_xlim(span[0] - margin, span[1] + margin)  # shared by the panels
             self.figures[name] = (fig, axes, timed)
 
     def warm(self) -> None:
@@ -286,7 +289,8 @@ def write_plots(rec: Recorder, out: str | Path, *,
         top.legend(fontsize=8)
         low = (altitude or {}).get("lowest_after_fault")
         if low is not None and has_pos and faults:
-            # the first sample from the fault on that is nearest the lowest altitude
+            # the first of the lowest samples from the fault on, where the summary's lowest
+            # altitude is marked
             gap = np.where(t >= faults[0][0] - 1e-9, -pos[2] - low, np.inf)
             k = int(np.argmin(np.where(np.isnan(gap), np.inf, gap)))
             alt.plot([t[k]], [low], "v", color="C3", ms=7,
