@@ -313,11 +313,13 @@ class Master:
         for _, d, _, dst in self._groups:
             wired[d].update(dst)
 
-        def fast_now():
-            return None if kernel is None or any(
-                i in wired[d] for d, m in enumerate(mods) for i in m) else kernel
+        def standing():
+            """Per slave its modifiers when one stands on a connected input (else None), and
+            the kernel when none does."""
+            held = [m if any(i in wired[d] for i in m) else None for d, m in enumerate(mods)]
+            return held, None if any(h is not None for h in held) else kernel
 
-        fast = fast_now()
+        held, fast = standing()
         observe = [ob.observe for ob in observers]
         for f in observe:
             reason = f(0, t0, outs)
@@ -343,7 +345,7 @@ class Master:
                     finally:
                         who = manipulator.last
                     next_ev = manipulator.next_step
-                    fast = fast_now()
+                    held, fast = standing()
                 if seidel:
                     h = t_next - t
                     for who, step, get, out_groups in sequence:
@@ -357,7 +359,7 @@ class Master:
                         for src, who, pos, dst, setter in out_groups:
                             o = outs[src]
                             vals = [o[p] for p in pos]
-                            m = mods[who]
+                            m = held[who]
                             if m:
                                 vals = modified(m, dst, vals)
                             setter(dst, vals)
@@ -386,7 +388,7 @@ class Master:
                     # one set_inputs per destination (and transfer period): a batch each
                     for who, pairs, dst, setter in copying:
                         vals = [outs[src][p] for src, p in pairs]
-                        m = mods[who]
+                        m = held[who]
                         if m:
                             vals = modified(m, dst, vals)
                         setter(dst, vals)

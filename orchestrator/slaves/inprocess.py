@@ -34,6 +34,10 @@ class InProcessSlave(Slave):
         self.input_starts = tuple(self.instance.u)
         self.start = 0.0
         self.stop: float | None = None
+        # the calls of every step are the Instance's own (one Python call fewer each, for the
+        # same effect as the methods below, which say what they do)
+        self.set_inputs = self.instance.set_inputs
+        self.do_step = self.instance.do_step
 
     def __repr__(self) -> str:
         return f"InProcessSlave({self.name!r}, {self.component_class.__name__})"
