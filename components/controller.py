@@ -256,7 +256,8 @@ class Controller(Component):
         """Command from the inputs at t, then integrate the tracking errors over the step."""
         if compiled.NATIVE and self._flat is not None:
             # the same step in C (components/_native_controller.c), on the same state; None
-            # where it is not its case (a fault mode, an input it does not take): the Python
+            # for a step it does not take (an input that is not an exact finite float or int,
+            # a step where the Python would raise): the Python below takes it
             out = compiled.twins.controller_step(
                 self.u, self.y, self.integ, self._err, self.motors, self.est, self.acc,
                 self.rates, self.att_ref, self.mode, self.given_up, self.held, self.alpha_f,
