@@ -146,12 +146,13 @@ class Trajectory(Component):
         """The last used waypoint ``(x, y, z)``, m, NED."""
         return self._wp[-1]
 
-    def _target_at(self, t: float) -> int:
-        """0-based index of the waypoint that is the target at time t, s."""
+    def _target_at(self, t: float, first: int = 0) -> int:
+        """0-based index of the waypoint that is the target at time t, s; ``first``: one known
+        to be at or before it (the times do not decrease, so the scan may start there)."""
         tol = _TIME_TOL * max(1.0, abs(t))
-        i = 0
+        i = first
         times = self._times
-        for j in range(1, len(times)):
+        for j in range(first + 1, len(times)):
             if times[j] <= t + tol:
                 i = j
             else:
@@ -162,6 +163,7 @@ class Trajectory(Component):
         self.pos = list(self._wp[0])
         self.vel = [0.0, 0.0, 0.0]
         self.target = self._target_at(0.0)
+        self._target_time = None  # the time self.target was found for by step (None: none)
         self.update_outputs()
 
     def _advance(self, h: float, target: tuple[float, float, float]) -> None:
@@ -180,7 +182,8 @@ class Trajectory(Component):
         t_end = t + dt
         tol = _TIME_TOL * max(1.0, abs(t_end))
         start = t
-        target = self._target_at(t)
+        # the target at t is the one the last step found for its end, when that was t
+        target = self.target if t == self._target_time else self._target_at(t)
         # split the step at every switch strictly inside (t, t + dt)
         for j in range(target + 1, len(self._times)):
             ts = self._times[j]
@@ -191,7 +194,8 @@ class Trajectory(Component):
                 start = ts
             target = j
         self._advance(t_end - start if start != t else dt, self._wp[target])
-        self.target = self._target_at(t_end)
+        self.target = self._target_at(t_end, target)
+        self._target_time = t_end
         self.update_outputs()
 
     def update_outputs(self) -> None:
@@ -208,4 +212,5 @@ class Trajectory(Component):
         self.pos = [float(v) for v in state["pos"]]
         self.vel = [float(v) for v in state["vel"]]
         self.target = int(state["target"])
+        self._target_time = None
         self.update_outputs()

@@ -125,3 +125,23 @@ def test_state_round_trips_through_json():
     _fly(a, 3.0, 0.001, 2.0)
     _fly(b, 3.0, 0.001, 2.0)
     assert b.y == a.y
+
+
+def test_the_target_carried_from_the_last_step_is_the_one_found_afresh():
+    """step takes the target at t from the step that ended at t; the same outputs, bit for
+    bit, as finding it afresh every step: on the master's clock, over steps that straddle
+    switches and switches closer than a step, and after jumps in time back and forth across
+    switches (a restored state, another master)."""
+    p = with_values(SQUARE, {"waypoint_time[3]": 5.0004, "waypoint_time[4]": 5.0009})
+    carried, fresh = Trajectory(p), Trajectory(p)
+    steps = [(k * 1_000_000, 1_000_000) for k in range(5003)]           # to 5.003 s
+    steps += [(4_999_500_000 + k * 700_000, 700_000) for k in range(10)]  # back before 5 s
+    steps += [(8_999_500_000 + k * 3_300_000, 3_300_000) for k in range(5)]  # on across 9 s
+    steps += [(1_000_000, 1_000_000), (2_000_000, 1_000_000)]             # back to the start
+    for t_ns, h_ns in steps:
+        t, t_next = t_ns / 1e9, (t_ns + h_ns) / 1e9
+        fresh._target_time = None
+        carried.step(t, t_next - t)
+        fresh.step(t, t_next - t)
+        assert [v.hex() if isinstance(v, float) else v for v in carried.y] == \
+            [v.hex() if isinstance(v, float) else v for v in fresh.y], t
