@@ -40,6 +40,7 @@ from .errors import ParameterError
 from .fault_laws import (euler_torques, fault_gain_weight, reduced_torques, sig as _sig,
                          two_rotor_collective, two_rotor_torques)
 from .interface import Component, Var, layout, vector
+from .memo import StepMemo
 from .rigidbody import body_rates, body_z_axis, gyro, hdot_omega, rotor_momentum
 
 __all__ = ["ControllerParams", "Controller", "DEFAULT_CONTROLLER", "IN", "OUT"]
@@ -137,7 +138,7 @@ class Controller(Component):
         self.att_ref = None  # the rate-limited desired roll and pitch (rad) once stepping
         self._att_next = None
         self._dt = 0.0
-        self._per_dt = (None, None)  # (dt, its constants: _step_constants)
+        self._per_dt = StepMemo()  # per step size, its constants (_step_constants)
         p = self.params
         self.y = [p.mass * p.g / 4.0] * 4 + [0, 0.0, 0.0, 0.0]  # hover until the first step
         self.motors = [p.mass * p.g / 4.0] * 4  # the rotors' thrusts as the motor model has them, N
@@ -148,10 +149,11 @@ class Controller(Component):
         gains 1 - exp(-dt / tau) of the rate, reference-acceleration, velocity and position
         filters and of the give-up estimate (None where that filter is off), the motor model's
         exp(-dt / tau_up) and exp(-dt / tau_down) (None: no lag), and the integrators'
-        limits."""
-        cached_dt, constants = self._per_dt
-        if cached_dt == dt:
-            return constants
+        limits. The master's clock hands a few step sizes that differ in their last bits
+        (:mod:`.memo`): each size's constants are kept."""
+        return self._per_dt.of(dt, self._constants_of)
+
+    def _constants_of(self, dt: float) -> tuple:
         p = self.params
 
         def gain(tau: float):
@@ -164,7 +166,6 @@ class Controller(Component):
                      gain(p.pos_filter_tau), 1.0 if p.give_up_tau <= 0.0 else gain(p.give_up_tau),
                      math.exp(-dt / p.tau_up) if p.tau_up > 0.0 else None,
                      math.exp(-dt / p.tau_down) if p.tau_down > 0.0 else None, lims)
-        self._per_dt = (dt, constants)
         return constants
 
     # --- outer loop -------------------------------------------------------------------------

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 from . import compiled
 from .airframe import state_vars
 from .interface import Component, layout
+from .memo import StepMemo
 from .params import param
 
 __all__ = ["SensorParams", "Sensors", "IDEAL", "MOCAP", "OUTDOOR", "PROFILES", "GROUPS",
@@ -145,9 +146,7 @@ class Sensors(Component):
         self._drift_sigma = [p.scale * s for s in _channels(p, "drift_sigma")]
         self._drift_tau = _channels(p, "drift_tau")
         self._latency = [int(n) + p.latency for n in _channels(p, "latency")]
-        self._a_dt = -1.0
-        self._a = [0.0] * 12
-        self._drift_k = [0.0] * 12
+        self._per_dt = StepMemo()  # per step size: the drift's a and innovation factor
         self.reset()
 
     def reset(self) -> None:
@@ -169,12 +168,7 @@ class Sensors(Component):
 
     def step(self, t: float, dt: float) -> None:
         self._stepped = True
-        if dt != self._a_dt:
-            self._a = [math.exp(-dt / tau) for tau in self._drift_tau]
-            # the drift's innovation factor s sqrt(1 - a^2), as the product is evaluated
-            self._drift_k = [s * math.sqrt(1.0 - a * a) for s, a in zip(self._drift_sigma,
-                                                                       self._a)]
-            self._a_dt = dt
+        self._a, self._drift_k = self._per_dt.of(dt, self._drift_factors)
         if compiled.NATIVE and compiled.GAUSS_AGREES:  # the same loop in C (_native.c)
             compiled.twins.sensors_step(self.u, self.y, self.drift, self.history, self._rngs,
                                         self._drift_sigma, self._a, self._drift_k,
@@ -190,6 +184,12 @@ class Sensors(Component):
                 drift[c] = a * drift[c] + k * rng.gauss(0.0, 1.0)
             noise = sigma * rng.gauss(0.0, 1.0) if sigma > 0.0 else 0.0
             y[c] = h[0] + b + drift[c] + noise
+
+    def _drift_factors(self, dt: float) -> tuple[list, list]:
+        """Per channel the drift's a = exp(-dt / tau) and its innovation factor
+        s sqrt(1 - a^2), as the product is evaluated."""
+        a = [math.exp(-dt / tau) for tau in self._drift_tau]
+        return a, [s * math.sqrt(1.0 - v * v) for s, v in zip(self._drift_sigma, a)]
 
     def get_state(self) -> dict:
         return {"u": list(self.u), "y": list(self.y), "drift": list(self.drift),

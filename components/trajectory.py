@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 from .errors import ParameterError
 from .interface import Component, Var, layout, vector
+from .memo import StepMemo
 from .params import param
 
 __all__ = ["TrajectoryParams", "Trajectory", "SQUARE", "MAX_WAYPOINTS", "final_waypoint",
@@ -134,8 +135,7 @@ class Trajectory(Component):
         self._times = list(p.waypoint_time[:p.n_waypoints])
         self._wn2 = p.omega_n * p.omega_n
         self._c = 2.0 * p.zeta * p.omega_n
-        self._phi_h = -1.0
-        self._phi = (1.0, 0.0, 0.0, 1.0)
+        self._phi = StepMemo()  # per interval h: exp(A h) (_transition)
         self.pos = [0.0, 0.0, 0.0]
         self.vel = [0.0, 0.0, 0.0]
         self.target = 0
@@ -167,10 +167,8 @@ class Trajectory(Component):
         self.update_outputs()
 
     def _advance(self, h: float, target: tuple[float, float, float]) -> None:
-        if h != self._phi_h:
-            self._phi = _transition(self.params.omega_n, self.params.zeta, h)
-            self._phi_h = h
-        a11, a12, a21, a22 = self._phi
+        p = self.params
+        a11, a12, a21, a22 = self._phi.of(h, lambda h: _transition(p.omega_n, p.zeta, h))
         pos, vel = self.pos, self.vel
         for i in range(3):
             e = pos[i] - target[i]

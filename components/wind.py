@@ -18,6 +18,7 @@ import random
 from dataclasses import dataclass
 
 from .interface import Component, layout, vector
+from .memo import StepMemo
 from .params import param
 
 __all__ = ["WindParams", "Wind", "CALM", "gust_shape", "OUT"]
@@ -82,8 +83,7 @@ class Wind(Component):
         self.time = 0.0
         self.turb = [0.0, 0.0, 0.0]
         self._rng = random.Random(self.params.seed)
-        self._a_dt = -1.0
-        self._a = 0.0
+        self._per_dt = StepMemo()  # per step size: the turbulence's exp(-dt / tau)
         self.reset()
 
     def reset(self) -> None:
@@ -100,10 +100,7 @@ class Wind(Component):
         p = self.params
         sigma = p.turbulence_force
         if sigma > 0.0:
-            if dt != self._a_dt:
-                self._a = math.exp(-dt / p.turbulence_tau)
-                self._a_dt = dt
-            a = self._a
+            a = self._per_dt.of(dt, lambda h: math.exp(-h / p.turbulence_tau))
             b = sigma * math.sqrt(1.0 - a * a)
             gauss = self._rng.gauss
             self.turb = [a * n + b * gauss(0.0, 1.0) for n in self.turb]
