@@ -29,9 +29,11 @@ times (default 2) and the fastest of each is kept; libcosim runs once.
 
 Default scenario: ssp/scenarios/square_rotor2_loss.json (square course, rotor 2 lost at 3 s,
 20 s at 1 ms). Every engine records every output at every step (our master's Recorder,
-libcosim's time-series observer). "run" is initialization plus stepping (our master's
-``wall_time``; for libcosim the stepping calls, which include its initialization, and the reading
-of the recorded samples); "load" is loading the FMUs before that. The profile is cProfile on a
+libcosim's time-series observer). "run" is our master's ``wall_time`` (the slaves'
+initialization, the stepping and their termination: for cosim also the FMUs' instantiation and
+the removal of their unpacked files) and, for libcosim, the stepping calls (which include its
+initialization) and the reading of the recorded samples; "stepping us" is our master's loop
+alone, per step; "load" is loading the FMUs before that. The profile is cProfile on a
 copy of the scenario cut to ``--profile-seconds`` (default 4 s, the loss included); cProfile
 slows the Python parts, so read its shares, not its times.
 """
@@ -130,10 +132,30 @@ def print_whole(rows: dict) -> None:
 
 
 def master_run(scenario: Path, engine: str, fmu_dir: Path, out: Path) -> dict:
+    """One run of our master; ``wall_time`` is the run's own (initialization, stepping and the
+    slaves' termination: for cosim the FMUs' instantiation and their unpacked files' removal),
+    ``loop`` the stepping alone (Master._loop, observers included)."""
+    from quadfdi.orchestrator import master
+
+    loop = [0.0]
+    inner = master.Master._loop
+
+    def timed(self, *a, **k):
+        t = time.perf_counter()
+        try:
+            return inner(self, *a, **k)
+        finally:
+            loop[0] = time.perf_counter() - t
+
+    master.Master._loop = timed
     t0 = time.perf_counter()
-    rep = run_scenario(scenario, engine=engine, out=out, quiet=True, plots=False,
-                       fmu_dir=fmu_dir)
+    try:
+        rep = run_scenario(scenario, engine=engine, out=out, quiet=True, plots=False,
+                           fmu_dir=fmu_dir)
+    finally:
+        master.Master._loop = inner
     rep["total"] = time.perf_counter() - t0  # also loading and writing results.csv
+    rep["loop"] = loop[0]
     return rep
 
 
@@ -254,19 +276,19 @@ def engine_rows(scenario: Path, sc, fmu_dir: Path, system: Path, work: Path,
     cos, inp, off, ker, py = (min(runs[k], key=lambda r: r["wall_time"])
                               for k in ("cos", "inp", "off", "ker", "py"))
     lc = None if skip_libcosim else libcosim_run(scenario, system)
-    rows = [("our master, inprocess", inp["wall_time"], inp["steps"], inp["status"], None),
-            ("our master, cosim (fmpy)", cos["wall_time"], cos["steps"], cos["status"], None),
-            ("cosim, lane off", off["wall_time"], off["steps"], off["status"], None),
-            ("cosim, kernel off", ker["wall_time"], ker["steps"], ker["status"], None),
-            ("inprocess, twins off", py["wall_time"], py["steps"], py["status"], None)]
+    ours = {"our master, inprocess": inp, "our master, cosim (fmpy)": cos,
+            "cosim, lane off": off, "cosim, kernel off": ker, "inprocess, twins off": py}
+    rows = [(name, r["wall_time"], r["steps"], r["status"], None) for name, r in ours.items()]
     if lc is not None:
         rows.append(("libcosim (libcosimpy)", lc["run"], lc["steps"], lc["status"], lc["load"]))
-    print(f"{'engine':<26}{'run s':>9}{'us/step':>10}{'x real time':>13}  status")
+    print(f"{'engine':<26}{'run s':>9}{'us/step':>10}{'x real time':>13}{'stepping us':>13}"
+          "  status")
     for name, wall, steps, status, load in rows:
         sim = steps * sc.step_size
         extra = f" (+{load:.2f} s loading)" if load is not None else ""
+        loop = f"{ours[name]['loop'] / max(steps, 1) * 1e6:13.0f}" if name in ours else " " * 13
         print(f"{name:<26}{wall:9.2f}{wall / max(steps, 1) * 1e6:10.0f}"
-              f"{sim / wall:13.2f}  {status} at {sim:g} s{extra}")
+              f"{sim / wall:13.2f}{loop}  {status} at {sim:g} s{extra}")
     per = {n: w / max(s, 1) for n, w, s, _, _ in rows}
     c, i = per["our master, cosim (fmpy)"], per["our master, inprocess"]
     text = (f"ratios per step (best of {max(best_of, 1)}): cosim / inprocess = {c / i:.2f}, "
@@ -277,6 +299,8 @@ def engine_rows(scenario: Path, sc, fmu_dir: Path, system: Path, work: Path,
         lcs = per["libcosim (libcosimpy)"]
         text += f", cosim / libcosim = {c / lcs:.2f}, libcosim / inprocess = {lcs / i:.2f}"
     print(text)
+    print(f"stepping alone (without the initialization and the termination): cosim / inprocess"
+          f" = {cos['loop'] / inp['loop']:.2f}")
     print(f"real-time factor of cosim: {cos['real_time_factor']:.2f} (simulated s per wall s)")
     if lc is not None and lc["error"]:
         print(f"libcosim did not finish: {lc['error']}")
