@@ -58,15 +58,21 @@ def drawn_here(scenario, tmp_path_factory) -> dict[str, bytes]:
     return {name: (out / name).read_bytes() for name in FIGURES}
 
 
-def test_the_helper_draws_the_same_bytes(scenario, drawn_here, tmp_path, capsys):
-    assert pp.worth_it(), "this machine has two cores and fork: the helper is used"
+def _the_helper_draws(scenario, drawn_here, out, capsys) -> None:
+    """A run whose helper draws the plots: the bytes drawn in the run's own process, no word
+    of drawing them there, no process left behind."""
     before = _children()
-    rep = run_scenario(scenario, engine="inprocess", out=tmp_path, quiet=True)
+    rep = run_scenario(scenario, engine="inprocess", out=out, quiet=True)
     assert rep["files"] == ["results.csv", "summary.json", *FIGURES]
     for name in FIGURES:
-        assert (tmp_path / name).read_bytes() == drawn_here[name], name
+        assert (out / name).read_bytes() == drawn_here[name], name
     assert "drawn in this process" not in capsys.readouterr().err  # the helper did it
     assert _children() <= before
+
+
+def test_the_helper_draws_the_same_bytes(scenario, drawn_here, tmp_path, capsys):
+    assert pp.worth_it(), "this machine has two cores and fork: the helper is used"
+    _the_helper_draws(scenario, drawn_here, tmp_path, capsys)
 
 
 @pytest.mark.parametrize("broken", ["cannot start", "dies at the layout", "dies", "raises",
@@ -113,13 +119,7 @@ def test_a_layout_the_helper_cannot_build_leaves_it_to_the_job(scenario, drawn_h
             super().__init__({"no such argument": 1})
 
     monkeypatch.setattr(pp, "PlotProcess", BadLayout)
-    before = _children()
-    rep = run_scenario(scenario, engine="inprocess", out=tmp_path, quiet=True)
-    assert rep["files"] == ["results.csv", "summary.json", *FIGURES]
-    for name in FIGURES:
-        assert (tmp_path / name).read_bytes() == drawn_here[name], name
-    assert "drawn in this process" not in capsys.readouterr().err  # the helper still drew
-    assert _children() <= before
+    _the_helper_draws(scenario, drawn_here, tmp_path, capsys)  # it still draws
 
 
 def test_a_run_without_plots_starts_no_helper(scenario, tmp_path, monkeypatch):
