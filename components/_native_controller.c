@@ -23,7 +23,8 @@
 #include <string.h>
 
 #include "_native.h"
-#include "_native_controller.h"
+#include "_native_arith.h"
+#include "_native_fault_laws.h"
 
 static PyObject *math_hypot; /* math.hypot, looked up once */
 

@@ -14,7 +14,7 @@
 #include <math.h>
 #include <string.h>
 
-#include "_native_controller.h"
+#include "_native_fault_laws.h"
 
 static double at(const char *data, Py_ssize_t i)
 {
