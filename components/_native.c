@@ -64,9 +64,9 @@ static void derivative(const double *s, const double *fe, double h_rotor, const 
     double st = sin(theta), ct = cos(theta);
     double ss = sin(psi), cs = cos(psi);
     double tt = st / ct;
-    double pr = phid - st * psid;
-    double qr = cp * thetad + sp * ct * psid;
-    double rr = -sp * thetad + cp * ct * psid;
+    double w_b[3];
+    body_rates_sc(sp, cp, st, ct, phid, thetad, psid, w_b);
+    double pr = w_b[0], qr = w_b[1], rr = w_b[2];
     double wdx = ((f2 + f3 - f1 - f4) * c->l_w - qr * rr * (jz - jy) - qr * h_rotor
                   - c->drag_p * pr + wm[0]) / jx;
     double wdy = ((f1 + f2 - f3 - f4) * c->l_l - pr * rr * (jx - jz) + pr * h_rotor
@@ -292,9 +292,9 @@ static void rates(const double *xh, const double *bx, const double *w, double h_
     double hsp = sin(phi), hcp = cos(phi);
     double hst = sin(theta), hct = cos(theta);
     double htt = hst / hct;
-    double pr = phid - hst * psid;
-    double qr = hcp * thetad + hsp * hct * psid;
-    double rr = -hsp * thetad + hcp * hct * psid;
+    double w_b[3];
+    body_rates_sc(hsp, hcp, hst, hct, phid, thetad, psid, w_b);
+    double pr = w_b[0], qr = w_b[1], rr = w_b[2];
     double e = -(qr * rr * (jz - jy) + qr * h_rot + c->drag_p * pr) / jx;
     double f = -(pr * rr * (jx - jz) - pr * h_rot + c->drag_q * qr) / jy;
     double g = -(pr * qr * (jy - jx) + c->drag_r * rr) / jz;

@@ -8,6 +8,8 @@
 #include <Python.h>
 #include <math.h>
 
+#include "_native.h"
+
 /* ---- the constants: compiled.controller_constants() as native doubles --------------------- */
 enum {
     K_COUNT, K_MASS, K_G, K_DRAG_X, K_DRAG_Y, K_DRAG_Z, K_DRAG_P, K_DRAG_Q, K_DRAG_R, K_JX, K_JY,
@@ -94,9 +96,7 @@ static inline void body_rates(Guard *g, double phi, double theta, double phid, d
 {
     double sp = M_SIN(g, phi), cp = M_COS(g, phi);
     double st = M_SIN(g, theta), ct = M_COS(g, theta);
-    out[0] = phid - st * psid;
-    out[1] = cp * thetad + sp * ct * psid;
-    out[2] = -sp * thetad + cp * ct * psid;
+    body_rates_sc(sp, cp, st, ct, phid, thetad, psid, out);
 }
 
 #endif
