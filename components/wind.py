@@ -83,7 +83,7 @@ class Wind(Component):
         self.time = 0.0
         self.turb = [0.0, 0.0, 0.0]
         self._rng = random.Random(self.params.seed)
-        self._per_dt = StepMemo()  # per step size: the turbulence's exp(-dt / tau)
+        self._per_dt = StepMemo()  # per step size: the turbulence's factors
         self.reset()
 
     def reset(self) -> None:
@@ -100,12 +100,17 @@ class Wind(Component):
         p = self.params
         sigma = p.turbulence_force
         if sigma > 0.0:
-            a = self._per_dt.of(dt, lambda h: math.exp(-h / p.turbulence_tau))
-            b = sigma * math.sqrt(1.0 - a * a)
+            a, b = self._per_dt.of(dt, self._turbulence_factors)
             gauss = self._rng.gauss
             self.turb = [a * n + b * gauss(0.0, 1.0) for n in self.turb]
         self.time = t + dt
         self.update_outputs()
+
+    def _turbulence_factors(self, dt: float) -> tuple[float, float]:
+        """The turbulence's a = exp(-dt / tau) and its innovation factor sigma sqrt(1 - a^2)."""
+        p = self.params
+        a = math.exp(-dt / p.turbulence_tau)
+        return a, p.turbulence_force * math.sqrt(1.0 - a * a)
 
     def update_outputs(self) -> None:
         p = self.params
