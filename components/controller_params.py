@@ -28,7 +28,7 @@ class ControllerParams(ModelParams):
     int_max_pos: float = param(2.0, "m/s2", "bound on the integral term of the outer loop", 0.0)
     lambda_xy_fault: float = param(1.9, "1/s", "fault mode: sliding-surface slope lambda_x = "
                                    "lambda_y", 0.0, lo_open=True)
-    rho_xy_fault: float = param(6.0, "m/s2", "fault mode: switching gain rho_x = rho_y", 0.0)
+    rho_xy_fault: float = param(8.0, "m/s2", "fault mode: switching gain rho_x = rho_y", 0.0)
     ki_xy_fault: float = param(1.9, "1/s2", "fault mode: integral slope of the x, y sliding "
                                "surfaces", 0.0)
     fault_gain_spin: float = param(15.0, "rad/s", "fault mode: the horizontal fault-mode gains "
@@ -37,7 +37,7 @@ class ControllerParams(ModelParams):
                                    "fault_gain_spin over which they fade to the normal-mode ones",
                                    0.0, lo_open=True)
     tilt_max: float = param(0.6, "rad", "largest commanded tilt", 0.0, 1.4, lo_open=True)
-    acc_ref_tau: float = param(0.5, "s", "time constant of the low-pass on the reference "
+    acc_ref_tau: float = param(1.0, "s", "time constant of the low-pass on the reference "
                                "acceleration (0: none)", 0.0, 10.0)
     tilt_rate_max: float = param(0.0, "rad/s", "largest rate of the desired roll and pitch in "
                                  "normal mode (0: no limit)", 0.0)
@@ -90,7 +90,7 @@ class ControllerParams(ModelParams):
                           "controller's rotor model (0: none)", 0.0)
     tau_down: float = param(HUMMINGBIRD.tau_down, "s", "motor time constant, thrust falling, of "
                             "the controller's rotor model (0: none)", 0.0)
-    tilt_max_fault: float = param(0.5, "rad", "largest commanded tilt in fault mode", 0.0, 1.4,
+    tilt_max_fault: float = param(0.7, "rad", "largest commanded tilt in fault mode", 0.0, 1.4,
                                   lo_open=True)
     # measurement filter of the outer loop (0: the measurement as it is)
     vel_filter_tau: float = param(0.02, "s", "time constant of the low-pass on the measured "

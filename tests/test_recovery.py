@@ -72,23 +72,36 @@ def test_a_partial_loss_whose_estimate_overshoots_is_flown_on_what_is_left(tmp_p
     assert part["tracking"]["max_after_fault"] < 0.5 * total["tracking"]["max_after_fault"]
 
 
-def test_a_total_loss_in_the_turn_after_a_switch(tmp_path):
-    """Rotor 1 lost 0.275 s after the 5 s waypoint switch, the worst flight of the recovery
-    campaign with the frozen-rate fault-mode gains (0.83 m there). The body spins up through
-    zero gyroscopic coupling in its first 0.2 s; the spin-up gains (``design.spin_up_gains``)
-    plan the pair's torque through it: 0.64 m at this seed (0.57 m with the lowering allocation
-    during the detection, controller deviation 8), 0.82 m with the frozen-rate gains."""
+TURNS = [  # (rotor, onset s, seed): the recovery campaign's worst onsets after a switch
+    (1, 5.275, 167889735),  # the worst with the frozen-rate gains (0.83 m)
+    (4, 5.3, 476169762),  # its worst with deviations 2-8 (0.597 m) and now (0.485 m)
+    (3, 1.025, 853051477),  # 25 ms after the first switch: 0.572 m before deviation 9, 0.473 m
+]
+
+
+@pytest.mark.parametrize("rotor,onset,seed", TURNS)
+def test_a_total_loss_in_the_turn_after_a_switch(tmp_path, rotor, onset, seed):
+    """A loss in the turn after a waypoint switch, at onsets where the recovery campaign had
+    its largest errors. The body spins up through zero gyroscopic coupling in its first 0.2 s;
+    the spin-up gains (``design.spin_up_gains``) plan the pair's torque through it, the
+    lowering allocation (controller deviation 8) shortens what the opposite rotor adds during
+    the detection, and deviation 9 (the fault mode's tilt limit 0.7 rad and switching gain 8,
+    the reference acceleration's filter over 1.0 s) brings these within 0.5 m: rotor 1 at
+    5.275 s 0.57 -> 0.44 m, rotor 4 at 5.3 s 0.60 -> 0.485 m, rotor 3 at 1.025 s 0.57 -> 0.47 m
+    (the campaign's seeds; flown 2.5 s past the loss, where the largest error is made within
+    1 s)."""
     import json
 
     from quadfdi.orchestrator.run import run_scenario
 
     path = tmp_path / "turn.json"
     path.write_text(json.dumps({
-        "end": 7.5, "stepSize": 0.001, "seed": 167889735,
+        "end": onset + 2.5, "stepSize": 0.001, "seed": seed,
         "defaults": {"model": "plant", "action": "override"},
-        "events": [{"time": 5.275, "model": "plant", "variable": "alpha[1]", "value": 1.0}]}))
+        "events": [{"time": onset, "model": "plant", "variable": f"alpha[{rotor}]",
+                    "value": 1.0}]}))
     s = run_scenario(path, quiet=True, plots=False)
     assert s["status"] == "completed"
-    assert s["detection"]["rotor"] == 1
+    assert s["detection"]["rotor"] == rotor
     assert s["altitude"]["loss_after_fault"] <= 0.3
-    assert s["tracking"]["max_after_fault"] <= 0.7
+    assert s["tracking"]["max_after_fault"] <= 0.5
