@@ -8,7 +8,7 @@ STAMP  := $(VENV)/.installed
 OUT    ?= results/default
 SCENARIO ?= ssp/scenarios/square_rotor2_loss.json
 
-.PHONY: run test venv clean fmus ssp
+.PHONY: run test venv clean fmus ssp bytecode
 
 # the installation also compiles the components' C twins (components/_native*.c) and the
 # master's kernel (orchestrator/_kernel.c): a changed source installs again
@@ -23,10 +23,17 @@ $(STAMP): pyproject.toml components/_native.c components/_native.h \
 
 venv: $(STAMP)
 
-run: $(STAMP) fmus
+# the project's modules compiled to bytecode (__pycache__/), as a regular pip install does; an
+# editable one does not, and with PYTHONDONTWRITEBYTECODE set no run writes them either, so every
+# process compiled them again from source at its start (0.15-0.2 s of a `quadfdi run`); compileall
+# only recompiles the files changed since
+bytecode: $(STAMP)
+	$(PY) -m compileall -q components orchestrator fmus
+
+run: $(STAMP) bytecode fmus
 	$(QUADFDI) run $(SCENARIO) --out $(OUT)
 
-test: $(STAMP) fmus
+test: $(STAMP) bytecode fmus
 	$(PY) -m pytest
 
 # make fmus: one FMI 2.0 co-simulation FMU per registered component in build/fmus/; quadfdi build
