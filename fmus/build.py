@@ -12,6 +12,8 @@
     quadfdi_python.txt              the Python the build ran on (for the native layer)
     requirements.txt                the third-party packages the component imports (none)
     pythonfmu/                      pythonfmu's Python side (added by its builder)
+    **/__pycache__/*.pyc            the bytecode of every module for the build's Python
+                                    (:mod:`.bytecode`; another Python compiles the sources)
 
 and in ``binaries/linux64/`` the native layer (:mod:`.native`) as ``<ModelIdentifier>.so``,
 beside pythonfmu's own binary renamed ``libpythonfmu-export.so`` (or, without a C compiler,
@@ -47,6 +49,7 @@ from typing import Iterable, Iterator, Sequence
 from ..components import component_class, component_names
 from ..components.errors import QuadfdiError
 from . import native
+from .bytecode import add_bytecode
 from .wrapper import class_name, wrapper_module, wrapper_source
 
 __all__ = ["FMU_NAMES", "BuildError", "default_fmu_dir", "fmu_digest", "stale_fmus",
@@ -206,6 +209,7 @@ def _contents(name: str) -> dict:
         digest.update(p.name.encode() + b"\0" + p.read_bytes() + b"\0")
     digest.update(f"pythonfmu {pythonfmu.__version__}\0{requirements}\0{record}\0".encode())
     digest.update(b"native\0" + layer)
+    digest.update(b"bytecode\0" + (sys.implementation.cache_tag or "").encode())  # fmus/bytecode.py
     return {"wrapper": wrapper, "components": comp_files, "requirements": requirements,
             "record": record, "digest": digest.hexdigest(), "pythonfmu": pythonfmu.__version__}
 
@@ -292,6 +296,7 @@ def _build_staged(stage: Path, dest: Path, layer: Path | None) -> None:
                guid=names["guid"])
     if layer is not None:
         native.install_layer(dest, class_name(names["component"]), layer)
+    add_bytecode(dest)
 
 
 def _build_one(name: str, out: Path, stage: Path, layer: Path | None) -> Path:
