@@ -25,7 +25,7 @@ venv: $(STAMP)
 
 # the project's modules compiled to bytecode (__pycache__/), as a regular pip install does; an
 # editable one does not, and with PYTHONDONTWRITEBYTECODE set no run writes them either, so every
-# process compiled them again from source at its start (0.15-0.2 s of a `quadfdi run`); compileall
+# process compiled them again from source at its start (0.1-0.19 s of a `quadfdi run`); compileall
 # only recompiles the files changed since
 bytecode: $(STAMP)
 	$(PY) -m compileall -q components orchestrator fmus

@@ -2,16 +2,16 @@
 
 A host unpacks an FMU into a fresh folder for every instance (fmpy, libcosim, Ecos), so the
 interpreter found no ``__pycache__`` there and compiled every module of the FMU's copy of the
-components from source at each instantiation: six FMUs, about 0.06 s of a cosim run's start on
-the project's machine. :func:`add_bytecode` puts beside every ``resources/**/*.py`` its
+components from source at each instantiation: with them the six FMUs instantiate in 0.10-0.11 s
+instead of 0.17-0.20 s on the project's machine (the larger archives unpack 0.03 s slower). :func:`add_bytecode` puts beside every ``resources/**/*.py`` its
 ``__pycache__/<stem>.<tag>.pyc`` for the Python the build ran on (``<tag>`` as
 ``sys.implementation.cache_tag``, ``cpython-311``).
 
 The files are checked against their source's hash (PEP 552, ``checked-hash``), not its time, so
 they hold whatever times the host's unzip gives the files, and a source edited inside an unpacked
 FMU is compiled again, not shadowed (checking the hash costs the import a read and a SipHash of
-the source, against its compilation). Another Python
-(another tag or another magic number) ignores them and compiles the sources as before.
+the source, against its compilation). Another Python (another tag or another magic number)
+ignores them and compiles the sources as before.
 """
 from __future__ import annotations
 
