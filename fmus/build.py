@@ -107,7 +107,10 @@ def _imports(text: str, where: str) -> tuple[set[str], set[str]]:
 @functools.lru_cache(maxsize=256)
 def _parsed_imports(text: str, where: str) -> tuple[frozenset, frozenset]:
     """:func:`_imports` of one text, parsed once per process: a staleness check reads the same
-    component modules for each of the six FMUs."""
+    component modules for each of the six FMUs. A text without the word has no import statement
+    and is not parsed (the controller's 67 kB table of gains took a third of the parsing)."""
+    if "import" not in text:
+        return frozenset(), frozenset()
     absolute, relative = set(), set()
     for node in _statements(ast.parse(text, where).body):
         if isinstance(node, ast.Import):
