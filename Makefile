@@ -13,7 +13,7 @@ SCENARIO ?= ssp/scenarios/square_rotor2_loss.json
 # the installation also compiles the components' C twins (components/_native*.c) and the
 # master's kernel (orchestrator/_kernel.c): a changed source installs again
 $(STAMP): pyproject.toml components/_native.c components/_native.h \
-          components/_native_controller.c components/_native_arith.h \
+          components/_native_controller.c components/_native_arith.h components/_native_rates.h \
           components/_native_fault_laws.h \
           components/_native_fault_laws.c orchestrator/_kernel.c
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)

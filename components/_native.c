@@ -24,6 +24,7 @@
 #include <math.h>
 
 #include "_native.h"
+#include "_native_rates.h"
 
 /* the rotors' yaw reaction signs of eq. (4): rigidbody.YAW_SIGN */
 static const double YAW_SIGN[4] = {-1.0, 1.0, -1.0, 1.0};

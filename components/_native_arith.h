@@ -8,7 +8,7 @@
 #include <Python.h>
 #include <math.h>
 
-#include "_native.h"
+#include "_native_rates.h"
 
 /* ---- the constants: compiled.controller_constants() as native doubles --------------------- */
 enum {
