@@ -32,7 +32,6 @@ from __future__ import annotations
 import ast
 import functools
 import hashlib
-import importlib.metadata
 import json
 import os
 import re
@@ -146,7 +145,10 @@ _BLOCKS = (ast.stmt, ast.excepthandler, ast.match_case)
 def _distributions() -> tuple[dict, list[str]]:
     """(import name -> distributions, quadfdi's requirement lines) of this environment, once
     per process: scanning every installed distribution's files took 0.35 s, per FMU, on every
-    staleness check (``quadfdi run`` with the cosim engine checks all six)."""
+    staleness check (``quadfdi run`` with the cosim engine checks all six). Imported here: only
+    an FMU importing a third-party package needs it, and the import took 11 ms of every check."""
+    import importlib.metadata
+
     dists = importlib.metadata.packages_distributions()
     try:
         specs = importlib.metadata.requires("quadfdi") or []
