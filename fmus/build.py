@@ -30,6 +30,7 @@ Each FMU is built by pythonfmu's ``FmuBuilder`` in a child process (the builder 
 from __future__ import annotations
 
 import ast
+import contextlib
 import functools
 import hashlib
 import json
@@ -103,13 +104,28 @@ def _imports(text: str, where: str) -> tuple[set[str], set[str]]:
     return set(absolute), set(relative)
 
 
+#: the file in an FMU folder that keeps the imports the staleness checks found, by the SHA-256
+#: of each module's text, so that a text is parsed once and not in every process (the parsing
+#: was 0.06-0.12 s of each ``quadfdi run --engine cosim``); written by :func:`stale_fmus`
+IMPORTS_CACHE = ".quadfdi-imports.json"
+_KNOWN: dict[str, list] = {}  # sha256 -> [absolute, relative] (sorted lists)
+_USED: set[str] = set()  # the keys this process looked up: what the file keeps
+_PARSED: list[str] = []  # the keys parsed here since the last save: the file is rewritten
+
+
 @functools.lru_cache(maxsize=256)
 def _parsed_imports(text: str, where: str) -> tuple[frozenset, frozenset]:
     """:func:`_imports` of one text, parsed once per process: a staleness check reads the same
     component modules for each of the six FMUs. A text without the word has no import statement
-    and is not parsed (the controller's 67 kB table of gains took a third of the parsing)."""
+    and is not parsed (the controller's 67 kB table of gains took a third of the parsing); a
+    text whose imports the FMU folder's :data:`IMPORTS_CACHE` holds is not parsed either."""
     if "import" not in text:
         return frozenset(), frozenset()
+    key = hashlib.sha256(text.encode()).hexdigest()
+    _USED.add(key)
+    known = _KNOWN.get(key)
+    if known is not None:
+        return frozenset(known[0]), frozenset(known[1])
     absolute, relative = set(), set()
     for node in _statements(ast.parse(text, where).body):
         if isinstance(node, ast.Import):
@@ -121,7 +137,44 @@ def _parsed_imports(text: str, where: str) -> tuple[frozenset, frozenset]:
                 relative.add(node.module.split(".")[0])
             else:
                 relative.update(a.name for a in node.names)
+    _KNOWN[key] = [sorted(absolute), sorted(relative)]
+    _PARSED.append(key)
     return frozenset(absolute), frozenset(relative)
+
+
+def _load_known(folder: Path) -> None:
+    """Add the imports kept in ``folder``'s :data:`IMPORTS_CACHE` (none if it is missing or
+    unreadable: then the texts are parsed)."""
+    try:
+        data = json.loads((folder / IMPORTS_CACHE).read_text())
+    except (OSError, ValueError):
+        return
+    if not isinstance(data, dict):
+        return
+    for key, value in data.items():
+        if (isinstance(value, list) and len(value) == 2
+                and all(isinstance(v, list) and all(isinstance(n, str) for n in v)
+                        for v in value)):
+            _KNOWN.setdefault(key, value)
+
+
+def _save_known(folder: Path) -> None:
+    """After a check that parsed a text, write the imports of the texts it looked up into
+    ``folder``'s :data:`IMPORTS_CACHE` (so the file holds the modules as they are, not every
+    version they had), replaced in one rename; a folder that cannot take it is left as it is."""
+    if not _PARSED or not folder.is_dir():
+        return
+    tmp = None
+    try:
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=IMPORTS_CACHE, suffix=".tmp")
+        with os.fdopen(fd, "w") as f:
+            json.dump({k: _KNOWN[k] for k in sorted(_USED)}, f)
+        os.replace(tmp, folder / IMPORTS_CACHE)
+        _PARSED.clear()
+    except OSError:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
 
 
 def _statements(body: list) -> Iterator[ast.stmt]:
@@ -249,8 +302,12 @@ def stale_fmus(folder: str | os.PathLike, names: Iterable[str] | None = None) ->
     """The names among ``names`` (default all) whose FMU in ``folder`` is missing or was built
     from other sources than this tree's."""
     folder = Path(folder)
-    return [n for n in (FMU_NAMES if names is None else names)
-            if _built_digest(folder / f"{n}.fmu") != fmu_digest(n)]
+    _load_known(folder)
+    try:
+        return [n for n in (FMU_NAMES if names is None else names)
+                if _built_digest(folder / f"{n}.fmu") != fmu_digest(n)]
+    finally:
+        _save_known(folder)
 
 
 def _stage(name: str, root: Path, layer: Path | None) -> Path:

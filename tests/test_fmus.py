@@ -364,3 +364,44 @@ def test_the_staleness_check_finds_imports_in_every_nested_body():
         "    from n.o import p", "q = lambda: __import__('r')", "'''import s'''"])
     assert _parsed_imports.__wrapped__(text, "t") == (
         frozenset("a b c g h k m n".split()), frozenset("d e".split()))
+
+
+def test_the_staleness_check_keeps_its_parses_in_the_fmu_folder(fmus, tmp_path, monkeypatch):
+    """The imports a check parsed are kept in the folder's IMPORTS_CACHE by the texts' hashes: a
+    later check (a fresh process: nothing known, nothing in memory) reads them instead of
+    parsing, with the same verdict; an unreadable file is parsed past."""
+    import shutil
+
+    import quadfdi.fmus.build as B
+
+    folder = tmp_path / "fmus"
+    folder.mkdir()
+    for p in fmus.values():
+        shutil.copy2(p, folder / p.name)
+
+    def fresh_process():
+        monkeypatch.setattr(B, "_KNOWN", {})
+        monkeypatch.setattr(B, "_USED", set())
+        monkeypatch.setattr(B, "_PARSED", [])
+        B._parsed_imports.cache_clear()
+
+    def no_parsing(*a, **k):
+        raise AssertionError("parsed")
+
+    try:
+        fresh_process()
+        assert B.stale_fmus(folder) == []
+        kept = json.loads((folder / B.IMPORTS_CACHE).read_text())
+        assert len(kept) >= 10 and all(len(v) == 2 for v in kept.values())
+        assert not list(folder.glob("*.tmp"))
+
+        fresh_process()
+        monkeypatch.setattr(B.ast, "parse", no_parsing)
+        assert B.stale_fmus(folder) == []  # every text from the file
+
+        (folder / B.IMPORTS_CACHE).write_text("{not json")
+        fresh_process()
+        with pytest.raises(AssertionError, match="parsed"):
+            B.stale_fmus(folder)
+    finally:
+        B._parsed_imports.cache_clear()
