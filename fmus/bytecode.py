@@ -3,7 +3,8 @@
 A host unpacks an FMU into a fresh folder for every instance (fmpy, libcosim, Ecos), so the
 interpreter found no ``__pycache__`` there and compiled every module of the FMU's copy of the
 components from source at each instantiation: with them the six FMUs instantiate in 0.10-0.11 s
-instead of 0.17-0.20 s on the project's machine (the larger archives unpack 0.03 s slower). :func:`add_bytecode` puts beside every ``resources/**/*.py`` its
+instead of 0.17-0.20 s on the project's machine (the larger archives unpack 0.03 s slower).
+:func:`add_bytecode` puts beside every ``resources/**/*.py`` its
 ``__pycache__/<stem>.<tag>.pyc`` for the Python the build ran on (``<tag>`` as
 ``sys.implementation.cache_tag``, ``cpython-311``).
 
@@ -15,7 +16,6 @@ ignores them and compiles the sources as before.
 """
 from __future__ import annotations
 
-import importlib.util
 import py_compile
 import shutil
 import sys
@@ -46,7 +46,7 @@ def _compiled(name: str, text: bytes, work: Path) -> bytes:
 def add_bytecode(fmu: str | Path) -> list[str]:
     """Rewrite ``fmu`` in place with the bytecode of each of its ``resources/**/*.py`` (an
     entry already there is kept); returns the names added."""
-    if importlib.util.MAGIC_NUMBER is None:  # an interpreter without bytecode: nothing to add
+    if sys.implementation.cache_tag is None:  # an interpreter that caches no bytecode
         return []
     fmu = Path(fmu)
     added = []
