@@ -18,13 +18,14 @@ global backend change).
 A 30 s flight at 1 ms (30,000 samples a column) took 0.94 s of CPU for the five figures on the
 project's machine: 0.26 s building them (figure, panels, plot calls), 0.47 s of Agg drawing,
 0.12 s of PNG. The columns are read as the recorder's float arrays (``array``), never as lists
-turned back into arrays (0.15-0.2 s of the building), the PNG is written at zlib's fastest
-level, and whatever does not need the recording is a :class:`Layout` (figures, panels, labels,
-titles, fixed limits), which the helper process of :mod:`.plot_process` builds and draws once
-while the run steps: that drawing makes the tick objects and the text metrics of the labels,
-which the drawing after the run reuses. After the run 0.5 s of CPU remain: 0.05 s adding the
-data, 0.38 s of Agg drawing (the lines, 0.1 s of it for the residues' 15 envelopes, and the
-tick labels' glyphs) and 0.09 s of PNG.
+turned back into arrays (0.15-0.2 s of the building), the PNG is written unfiltered at zlib's
+fastest level (:func:`_write_png`), and whatever does not need the recording is a
+:class:`Layout` (figures, panels, labels, titles, fixed limits, the time axes' label places),
+which the helper process of :mod:`.plot_process` builds and draws once while the run steps:
+that drawing makes the tick objects and the text metrics of the labels, which the drawing after
+the run reuses. After the run about 0.45 s of CPU remain: 0.05 s adding the data, 0.35 s of Agg
+drawing (the lines, 0.1 s of it for the residues' 15 envelopes, and the tick labels' glyphs)
+and 0.04 s of PNG.
 """
 from __future__ import annotations
 
@@ -47,10 +48,8 @@ PANELS_PER_FIGURE = 8
 MAX_FIGURES = 8
 _LOST = 0.99
 _DPI = 110
-# zlib's fastest level: the PNG of the five figures of a 30 s flight in 0.086 s of CPU instead of
-# 0.122 s (Pillow's default, 6), 8 % larger files (512 kB instead of 473); the same bytes for the
-# same figure
-_PNG = {"compress_level": 1}
+# zlib's fastest level (see _write_png)
+_ZLIB_LEVEL = 1
 # per line: the panels are about 750 px wide (6.8 in at 110 dpi), so 1000 buckets of a min and
 # a max give every pixel column its extremes; more points only cost drawing time, fewer leave
 # slits in a dense band (1500: twice the pixels that differ from all samples drawn, for 0.025 s
@@ -104,6 +103,45 @@ def _changes(t: Sequence[float], v: Sequence):
     vv = np.asarray(v)
     keep = np.concatenate(([0], np.flatnonzero(vv[1:] != vv[:-1]) + 1, [len(vv) - 1]))
     return np.asarray(t, dtype=float)[keep], vv[keep]
+
+
+def _write_png(fig, path: Path) -> None:
+    """Draw ``fig`` on its Agg canvas and write it as a PNG file: 8-bit RGB (RGBA if any pixel
+    is not opaque), every row unfiltered, zlib's fastest level, with the dpi and the
+    ``Software`` text matplotlib's ``savefig`` writes (PNG specification, ISO/IEC 15948).
+
+    The figure's pixels are savefig's; the file is written in 0.04 s of CPU for the five
+    figures of a 30 s flight instead of Pillow's 0.08 s at the same zlib level (Pillow tries
+    a row filter per row, and the alpha channel of an opaque figure is a quarter of the
+    bytes), and is 10-20 % smaller."""
+    import struct
+    import zlib
+
+    import matplotlib
+    import numpy as np
+
+    fig.canvas.draw()
+    rgba = np.asarray(fig.canvas.buffer_rgba())
+    opaque = bool((rgba[:, :, 3] == 255).all())
+    pixels = rgba[:, :, :3] if opaque else rgba
+    height, width, depth = pixels.shape
+    rows = np.zeros((height, 1 + width * depth), dtype=np.uint8)  # filter byte 0: none
+    rows[:, 1:] = pixels.reshape(height, width * depth)
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return (struct.pack(">I", len(data)) + kind + data
+                + struct.pack(">I", zlib.crc32(kind + data)))
+
+    per_metre = round(fig.dpi / 0.0254)
+    software = f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/"
+    with open(path, "wb") as f:
+        f.write(b"\x89PNG\r\n\x1a\n")
+        f.write(chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2 if opaque else 6,
+                                           0, 0, 0)))
+        f.write(chunk(b"tEXt", b"Software\0" + software.encode("latin-1")))
+        f.write(chunk(b"pHYs", struct.pack(">IIB", per_metre, per_metre, 1)))
+        f.write(chunk(b"IDAT", zlib.compress(rows.tobytes(), _ZLIB_LEVEL)))
+        f.write(chunk(b"IEND", b""))
 
 
 def _line(ax, t, v, *args, **kw):
@@ -205,9 +243,17 @@ class Layout:
 
     def warm(self) -> None:
         """Draw every figure once without its data: the tick objects, the text metrics of
-        the labels and titles and the canvas' renderer are made now, not after the run."""
-        for fig, _, _ in self.figures.values():
+        the labels and titles and the canvas' renderer are made now, not after the run.
+
+        The time axes' labels then keep the place this drawing gave them: matplotlib places
+        an x label below the tick labels of the axis and of every axis sharing it, measured at
+        every drawing (8 % of drawing the five figures), and the time axis' tick labels are
+        one line of digits, as high whatever the data."""
+        for fig, _, timed in self.figures.values():
             fig.canvas.draw()
+            for ax in timed:
+                label = ax.xaxis.label
+                ax.xaxis.set_label_coords(*label.get_position(), transform=label.get_transform())
 
 
 def _shade(ax, faults: Sequence[tuple], gusts: Sequence[tuple]) -> None:
@@ -263,7 +309,7 @@ def write_plots(rec: Recorder, out: str | Path, *,
 
     def save(fig, name: str) -> None:
         path = out / name
-        fig.savefig(path, dpi=_DPI, pil_kwargs=_PNG)
+        _write_png(fig, path)
         written.append(path)
 
     # flight path
@@ -400,6 +446,6 @@ def write_signal_plots(rec: Recorder, out: str | Path, *, title: str = "") -> li
         if title:
             fig.suptitle(title, fontsize=10)
         path = out / f"outputs_{page // PANELS_PER_FIGURE + 1}.png"
-        fig.savefig(path, dpi=_DPI, pil_kwargs=_PNG)
+        _write_png(fig, path)
         written.append(path)
     return written

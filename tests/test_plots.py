@@ -110,3 +110,28 @@ def test_a_layout_for_another_title_or_other_figures_is_refused(recording, tmp_p
         P.write_plots(rec, tmp_path, layout=P.Layout("another"), **kw)
     with pytest.raises(ValueError, match="other figures"):
         P.write_plots(rec, tmp_path, layout=P.Layout(kw["title"], only=HALVES[0]), **kw)
+
+
+@pytest.mark.parametrize("opaque", [True, False])
+def test_the_png_holds_the_pixels_savefig_writes(tmp_path, opaque):
+    """_write_png: the pixels of matplotlib's own PNG (RGB for an opaque figure, RGBA for one
+    that is not), its dpi and its Software text."""
+    from PIL import Image
+
+    def figure():
+        fig = P._canvas(3.0, 2.0)
+        ax = fig.subplots()
+        ax.plot([0, 1, 2], [0, 1, 0.5], lw=1)
+        ax.axvspan(0.5, 1.0, color="gold", alpha=0.2, lw=0)
+        ax.set_xlabel("time, s")
+        if not opaque:
+            fig.patch.set_alpha(0.0)
+        return fig
+
+    figure().savefig(tmp_path / "savefig.png", dpi=P._DPI)
+    P._write_png(figure(), tmp_path / "ours.png")
+    theirs, ours = Image.open(tmp_path / "savefig.png"), Image.open(tmp_path / "ours.png")
+    assert ours.mode == ("RGB" if opaque else "RGBA")
+    assert ours.info == theirs.info  # dpi and Software
+    expected = np.asarray(theirs)
+    np.testing.assert_array_equal(np.asarray(ours), expected[:, :, :3] if opaque else expected)
