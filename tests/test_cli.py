@@ -132,3 +132,21 @@ def test_default_out_folder_is_results_scenario_stem(tmp_path, monkeypatch, caps
     monkeypatch.chdir(tmp_path)
     assert main(["run", str(path), "--quiet", "--no-plots"]) == 0
     assert (tmp_path / "results" / "hover" / "summary.json").is_file()
+
+
+def test_the_executable_is_main_then_its_objects_frozen_out_of_the_collector(tmp_path):
+    """``quadfdi`` (the console script) returns main's exit code and, before the interpreter's
+    exit, has every object frozen out of the garbage collector; main alone leaves it be."""
+    import subprocess
+    import sys
+
+    scenario = _hover(tmp_path)
+    probe = ("import gc, sys\n"
+             "from quadfdi.orchestrator.cli import console, main\n"
+             f"assert main(['check', {str(scenario)!r}]) == 0 and gc.get_freeze_count() == 0\n"
+             "sys.argv = ['quadfdi', 'check', sys.argv[1]]\n"
+             "code = console()\n"
+             "print(code, gc.get_freeze_count() > 0)\n")
+    done = subprocess.run([sys.executable, "-c", probe, str(tmp_path / "missing.json")],
+                          capture_output=True, text=True, timeout=120)
+    assert done.stdout.splitlines()[-1].split() == ["2", "True"], done.stderr
