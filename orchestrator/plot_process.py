@@ -4,35 +4,42 @@ After the stepping, matplotlib's import (0.6-0.9 s on the project's machine) and
 of :func:`.plots.write_plots` (about 1.1 s) used to run one after the other, and after the
 writing of results.csv: together more than a third of a 20 s flight's stepping. A
 :class:`PlotProcess` started before the master steps is a child process (a fresh interpreter
-that inherits nothing from a process holding FMU instances) that imports matplotlib
-and the plot module while the run steps. Started with the layout (``PlotProcess(layout)``: the
-arguments known before the run, the title and the planned time axis), it also builds the
-figures without their data (:class:`.plots.Layout`) and draws them once, then waits. After the
-run :meth:`PlotProcess.submit` sends it the recorded columns through a pipe, the caller writes
-results.csv meanwhile, and the child adds the data and draws the figures in two forked halves
-(:data:`HALVES`) at once, and exits as soon as it has answered. The figures are drawn by the
-same code with the same matplotlib as in the caller, so the files are the same bytes
-(tests/test_plots_process.py). Whatever goes wrong in the helper (it could not start, died, or
-raised), :meth:`PlotProcess.result` returns None and the caller draws in its own process: the
-plots never go missing because of it; a layout it could not build is built by the job.
+that inherits nothing from a process holding FMU instances) that imports matplotlib and the plot
+module while the run steps, then forks the process of the second half of the figures
+(:data:`HALVES`, :class:`_Half`). Started with the layout (``PlotProcess(layout)``: the
+arguments known before the run, the title and the planned time axis), each of the two builds its
+figures without their data (:class:`.plots.Layout`) and draws them once, then waits.
 
-The layout drawn beforehand leaves 0.5 s of the five figures' 0.75-0.95 s of CPU (a 30 s
-flight) to after the run, 0.25 s a half, and the exit without the interpreter's teardown saves
-its 0.25 s: the wait after a 30 s flight went from 0.71-0.98 s to 0.30-0.53 s (fastest of 4
-runs, in 3 rounds on the shared machine: 3 s of one busy core, then the job of a recorded 30 s
-flight); about 0.04 s of it is the job's transfer and unpickling, the rest the halves.
+The run's :class:`.observers.Recorder` keeps its numbers in memory the helper shares
+(:meth:`PlotProcess.allocate`: a ``memfd``, or an unlinked temporary file, inherited by the
+helper as a file descriptor). After the run :meth:`PlotProcess.submit` sends where the columns
+lie (:class:`SharedColumns`, a few hundred bytes; the values themselves, pickled, for a
+recording elsewhere), the caller writes results.csv's last rows meanwhile, and the two processes
+map the memory, add the data and draw their figures at once; the helper exits as soon as it has
+answered. The figures are drawn by the same code with the same matplotlib as in the caller, so
+the files are the same bytes (tests/test_plots_process.py). Whatever goes wrong in the helper
+(it could not start, died, or raised), :meth:`PlotProcess.result` returns None and the caller
+draws in its own process: the plots never go missing because of it; a layout it could not build
+is built by the job.
+
+Measured for a 30 s flight (the layouts drawn beforehand leave 0.5 s of the five figures'
+0.75-0.95 s of CPU to after the run, 0.25 s a half; the exit without the interpreter's teardown
+saves its 0.25 s): sending the 9 MB of recorded columns through the pipe took 0.03-0.12 s of
+the run's tail, before the helper could start drawing.
 """
 from __future__ import annotations
 
+import mmap
 import os
 import pickle
 import subprocess
 import sys
+import tempfile
 import traceback
 from pathlib import Path
 from typing import Any
 
-__all__ = ["PlotProcess", "RecordedColumns", "HALVES", "TIMEOUT", "worth_it"]
+__all__ = ["PlotProcess", "RecordedColumns", "SharedColumns", "HALVES", "TIMEOUT", "worth_it"]
 
 #: s to wait for the helper's answer after the job was sent (the figures of a 30 s flight take
 #: under a second: a helper this late is stuck, and the run draws the plots itself)
@@ -70,10 +77,102 @@ class RecordedColumns:
     def column(self, name: str):
         from .observers.recorder import _typed
 
-        a = self._arrays.get(name)
+        a = self.array(name)
         if a is None:
             return None
         return _typed(a, self.types[self.names.index(name)])
+
+
+class SharedColumns:
+    """The columns ``names`` of a :class:`.observers.Recorder` whose storage is the memory a
+    :class:`PlotProcess` shares with its helper (the recorder's ``allocate``), as the plot
+    functions read them (see :class:`RecordedColumns`). What is pickled is where they lie
+    (the recorder's ``layout``, the rows recorded, the time axis), a few hundred bytes; the
+    helper maps the memory (:meth:`attach`) and reads the values the run wrote there."""
+
+    def __init__(self, recorder, fd: int, names=None):
+        keep = set(recorder.names if names is None else names)
+        pairs = [(n, k) for n, k in zip(recorder.names, recorder.types) if n in keep]
+        self.fd = fd
+        self.names = [n for n, _ in pairs]
+        self.types = [k for _, k in pairs]
+        self.rows = len(recorder)
+        self.layout = recorder.layout
+        self.where = {n: recorder.where(n) for n in self.names}
+        self.start_time, self.step_size = recorder.info.start_time, recorder.info.step_size
+        self._blocks = self._times = None
+
+    @staticmethod
+    def possible(recorder, names) -> bool:
+        """Every one of ``names`` the recorder has is in a numeric block (not with a String)."""
+        blocks = recorder.layout["blocks"]
+        return all(blocks[w[0]] is not None for w in map(recorder.where, names) if w is not None)
+
+    def __getstate__(self):
+        return {k: v for k, v in self.__dict__.items() if k not in ("_blocks", "_times")}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state, _blocks=None, _times=None)
+
+    def attach(self) -> None:
+        """Map the shared memory (read only) and read the time axis from it."""
+        import numpy as np
+
+        from .observers.recorder import step_times
+
+        memory = mmap.mmap(self.fd, os.fstat(self.fd).st_size, access=mmap.ACCESS_READ)
+        rows = self.layout["rows"]
+        self._blocks = [None if b is None else
+                        np.ndarray((rows, b[1]), dtype=np.float64, buffer=memory, offset=b[0])
+                        for b in self.layout["blocks"]]
+        ks = np.ndarray((rows,), dtype=np.int64, buffer=memory, offset=self.layout["ks"])
+        self._times = step_times(ks[:self.rows], self.start_time, self.step_size)
+
+    @property
+    def times(self) -> list[float]:
+        """The recorded times, s (as the recorder's)."""
+        if self._blocks is None:
+            self.attach()
+        return self._times
+
+    def array(self, name: str):
+        """The column's recorded values (a read-only view of the shared memory), or None if it
+        was not recorded."""
+        if self._blocks is None:
+            self.attach()
+        where = self.where.get(name)
+        return None if where is None else self._blocks[where[0]][:self.rows, where[1]]
+
+    column = RecordedColumns.column
+
+
+class _SharedMemory:
+    """Anonymous memory a child process inherits as a file descriptor: a ``memfd`` (Linux), else
+    an unlinked temporary file. :meth:`allocate` (the recorder's ``allocate``) sizes and maps it
+    once; a second call returns None (that storage is the process' own)."""
+
+    def __init__(self):
+        create = getattr(os, "memfd_create", None)
+        if create is not None:
+            self.fd = create("quadfdi-recording", getattr(os, "MFD_CLOEXEC", 1))
+        else:
+            handle, name = tempfile.mkstemp(prefix="quadfdi-recording-")
+            os.unlink(name)
+            self.fd = handle
+        self.memory = None
+
+    def allocate(self, size: int):
+        if self.memory is not None or self.fd < 0:
+            return None
+        os.ftruncate(self.fd, max(size, 1))
+        self.memory = mmap.mmap(self.fd, max(size, 1))
+        return self.memory
+
+    def close(self) -> None:
+        """Close the descriptor; the mapping lives as long as the arrays on it."""
+        if self.fd >= 0:
+            os.close(self.fd)
+            self.fd = -1
 
 
 class PlotProcess:
@@ -92,15 +191,29 @@ class PlotProcess:
         env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1",
                    MKL_NUM_THREADS="1")
         try:
+            self._shared = _SharedMemory()
+        except OSError:
+            self._shared = None
+        try:
             self._proc = subprocess.Popen(
                 [sys.executable, "-c", "from quadfdi.orchestrator.plot_process import serve; "
                                        "serve()"],
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                env=env)
+                env=env, pass_fds=() if self._shared is None else (self._shared.fd,))
         except OSError:  # no helper: the caller draws itself
             self._proc = None
         if layout is not None:
             self._send(("layout", layout))
+
+    def allocate(self, size: int):
+        """A recorder's ``allocate``: ``size`` bytes of memory the helper can map, or None
+        (no helper, or already given: the recorder keeps its storage)."""
+        if self._proc is None or self._shared is None:
+            return None
+        try:
+            return self._shared.allocate(size)
+        except OSError:
+            return None
 
     def _send(self, message) -> bool:
         if self._proc is None:
@@ -116,8 +229,20 @@ class PlotProcess:
     def submit(self, function: str, recorder, out: str | Path, *,
                columns: list[str] | None = None, **kwargs: Any) -> bool:
         """Send the job ``plots.<function>(recorder, out, **kwargs)`` with the recorded
-        ``columns`` it reads (default all); False if the helper is gone (then draw here)."""
-        if not self._send((function, RecordedColumns(recorder, columns), str(out), kwargs)):
+        ``columns`` it reads (default all); False if the helper is gone (then draw here).
+
+        A recorder whose storage is the memory shared with the helper (``allocate=``
+        :meth:`allocate`) is sent as where the columns lie (:class:`SharedColumns`), any other
+        as the columns' values (:class:`RecordedColumns`)."""
+        shared = self._shared
+        if shared is not None and shared.memory is not None \
+                and recorder.buffer is shared.memory \
+                and SharedColumns.possible(recorder, recorder.names if columns is None
+                                           else columns):
+            columns = SharedColumns(recorder, shared.fd, columns)
+        else:
+            columns = RecordedColumns(recorder, columns)
+        if not self._send((function, columns, str(out), kwargs)):
             return False
         try:
             self._proc.stdin.close()
@@ -150,6 +275,8 @@ class PlotProcess:
 
     def close(self) -> None:
         proc, self._proc = self._proc, None
+        if self._shared is not None:
+            self._shared.close()
         if proc is None:
             return
         for f in (proc.stdin, proc.stdout):
@@ -166,8 +293,9 @@ class PlotProcess:
 
 
 def serve() -> None:
-    """The helper: import while the parent steps, build and draw once the layout if one comes
-    first, then draw the one job read from stdin and write the answer to stdout.
+    """The helper: import while the parent steps, fork the process of the second half
+    (:class:`_Half`), build and draw once this half's figures if a layout comes first, then
+    draw the one job read from stdin, the second half beside, and write the answer to stdout.
 
     It ends with ``os._exit``: the interpreter's teardown of matplotlib and the figures (about
     0.25 s on the project's machine) came after the answer, and the run waited for it (the
@@ -177,63 +305,120 @@ def serve() -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: F401 - loaded now
     from matplotlib.figure import Figure  # noqa: F401
 
-    stdin, layout = sys.stdin.buffer, None
+    stdin = sys.stdin.buffer
     try:
         message = pickle.load(stdin)
-        if message[0] == "layout":
-            try:
-                layout = plots.Layout(**message[1])
-                layout.warm()
-            except Exception:  # noqa: BLE001 - the job then builds its own figures
-                layout = None
-            message = pickle.load(stdin)
     except EOFError:
         os._exit(0)  # the run ended without plots
+    arguments = message[1] if message[0] == "layout" else None
+    half = _Half(plots, arguments) if hasattr(os, "fork") else None
+    layout = _layout(plots, arguments, HALVES[0] if half is not None else None)
+    if arguments is not None:
+        try:
+            message = pickle.load(stdin)
+        except EOFError:
+            os._exit(0)
     try:
         function, rec, out, kwargs = message
-        if layout is not None and function == "write_plots":
-            kwargs = dict(kwargs, layout=layout)
-        answer = ("ok", [str(p) for p in _draw(plots, function, rec, out, kwargs)])
+        if function == "write_plots" and half is not None and half.send(message):
+            if isinstance(rec, SharedColumns):
+                rec.attach()
+            mine = plots.write_plots(rec, out, only=HALVES[0], **dict(kwargs, layout=layout))
+            order = {name: n for n, name in enumerate(plots.FIGURES)}
+            drawn = sorted(mine + half.result(), key=lambda p: order.get(p.name, len(order)))
+        else:
+            if function == "write_plots" and half is None:
+                kwargs = dict(kwargs, layout=layout)
+            drawn = getattr(plots, function)(rec, out, **kwargs)
+        answer = ("ok", [str(p) for p in drawn])
     except BaseException as e:  # noqa: BLE001 - reported to the parent, which draws itself
         answer = ("error", "".join(traceback.format_exception_only(type(e), e)).strip())
+    if half is not None:
+        half.close()
     sys.stdout.buffer.write(pickle.dumps(answer))
     sys.stdout.buffer.flush()
     os._exit(0)
 
 
-def _draw(plots, function: str, rec, out: str, kwargs: dict) -> list:
-    draw = getattr(plots, function)
-    if function != "write_plots" or not hasattr(os, "fork"):
-        return draw(rec, out, **kwargs)
-    first, second = HALVES
-    read, write = os.pipe()
-    pid = os.fork()
-    if pid == 0:  # the second half, in a forked copy of this (single-threaded) helper
-        os.close(read)
-        code = 0
-        try:
-            done = draw(rec, out, only=second, **kwargs)
-            os.write(write, "\n".join(str(p) for p in done).encode())
-        except BaseException as e:  # noqa: BLE001
-            os.write(write, f"\0{type(e).__name__}: {e}".encode())
-            code = 1
-        finally:
-            os._exit(code)
-    os.close(write)
+def _layout(plots, arguments: dict | None, only):
+    """The figures ``only`` of the layout ``arguments`` built and drawn once, or None (no
+    layout, or one that could not be built: the job builds its figures)."""
+    if arguments is None:
+        return None
     try:
-        mine = draw(rec, out, only=first, **kwargs)
-    finally:
+        layout = plots.Layout(**(arguments if only is None else dict(arguments, only=only)))
+        layout.warm()
+        return layout
+    except Exception:  # noqa: BLE001
+        return None
+
+
+class _Half:
+    """The second half of :data:`HALVES`, drawn by a forked copy of the helper, forked before
+    either builds its figures: each builds and warms its own while the run steps, and the job
+    finds both ready (forking at the job cost the copy's first writes to the parent's pages
+    after the run). The copy gets the job through a pipe and answers the files it wrote, or
+    the error, through another; it ends when the helper closes the job pipe."""
+
+    def __init__(self, plots, arguments: dict | None):
+        job_read, self._job = os.pipe()
+        self._answer, answer_write = os.pipe()
+        self.pid = os.fork()
+        if self.pid == 0:  # the copy: stdin and stdout stay the helper's alone
+            os.close(self._job)
+            os.close(self._answer)
+            null = os.open(os.devnull, os.O_RDWR)
+            os.dup2(null, 0)
+            os.dup2(null, 1)
+            os._exit(_second_half(plots, arguments, job_read, answer_write))
+        os.close(job_read)
+        os.close(answer_write)
+
+    def send(self, message) -> bool:
+        """Give the copy the job; False if it is gone."""
+        try:
+            with os.fdopen(os.dup(self._job), "wb") as f:
+                pickle.dump(message, f, protocol=pickle.HIGHEST_PROTOCOL)
+            return True
+        except (OSError, pickle.PicklingError):
+            return False
+
+    def result(self) -> list[Path]:
+        """The files the copy wrote; raises if it failed or died."""
+        os.close(self._job)
+        self._job = -1
         chunks = []
         while True:
-            b = os.read(read, 65536)
+            b = os.read(self._answer, 65536)
             if not b:
                 break
             chunks.append(b)
-        os.close(read)
-        os.waitpid(pid, 0)
-    text = b"".join(chunks).decode()
-    if text.startswith("\0"):
-        raise RuntimeError(f"second half of the plots: {text[1:]}")
-    theirs = [Path(p) for p in text.split("\n") if p]
-    order = {name: n for n, name in enumerate(plots.FIGURES)}
-    return sorted(mine + theirs, key=lambda p: order.get(Path(p).name, len(order)))
+        text = b"".join(chunks).decode()
+        if not text or text.startswith("\0"):
+            raise RuntimeError(f"second half of the plots: {text[1:] or 'its process died'}")
+        return [Path(p) for p in text.split("\n") if p]
+
+    def close(self) -> None:
+        for fd in (self._job, self._answer):
+            if fd >= 0:
+                os.close(fd)
+        self._job = self._answer = -1
+        os.waitpid(self.pid, 0)
+
+
+def _second_half(plots, arguments: dict | None, job: int, answer: int) -> int:
+    """The copy's life: its figures built and warmed, then the job's second half drawn;
+    returns its exit code."""
+    layout = _layout(plots, arguments, HALVES[1])
+    try:
+        with os.fdopen(job, "rb") as f:
+            function, rec, out, kwargs = pickle.load(f)
+    except (EOFError, OSError, pickle.UnpicklingError):
+        return 0  # no job for it
+    try:
+        done = plots.write_plots(rec, out, only=HALVES[1], **dict(kwargs, layout=layout))
+        os.write(answer, "\n".join(str(p) for p in done).encode())
+        return 0
+    except BaseException as e:  # noqa: BLE001
+        os.write(answer, f"\0{type(e).__name__}: {e}".encode())
+        return 1

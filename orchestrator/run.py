@@ -151,20 +151,13 @@ def run_scenario(path: str | Path, engine: str = "inprocess", out: str | Path | 
     summary = Summary(fault_of(scenario.events), final) if quadrotor else None
     signals = SignalSummary(record) if not quadrotor or record is not None else None
     observers: list = [o for o in (summary, signals) if o is not None]
-    recorder = stream = None
-    if out is not None:  # without files to write, keep no recording
+    if out is not None:
         out = Path(out)
         with folder_errors(out, "cannot create the output folder"):
             out.mkdir(parents=True, exist_ok=True)
-        recorder = Recorder(record, output_interval=output_interval)
-        stream = CsvStream(recorder, out / "results.csv")  # written while the master steps
-        observers += [recorder, stream]
-    if "plant" in names:
-        observers.append(VehicleLost())
-    if not quiet and sys.stderr.isatty():
-        observers.append(Progress())
     # the quadrotor's plots are drawn by a helper process that imports matplotlib while the
-    # master steps (:mod:`.plot_process`); without it they are drawn here after the run
+    # master steps (:mod:`.plot_process`) and reads the recording from memory it shares with
+    # the recorder; without it they are drawn here after the run
     helper = None
     if out is not None and plots and quadrotor:
         from .plot_process import PlotProcess, worth_it
@@ -173,6 +166,16 @@ def run_scenario(path: str | Path, engine: str = "inprocess", out: str | Path | 
         layout = dict(title=_title(scenario, path),
                       span=(start, start + scenario.n_steps * scenario.step_size))
         helper = PlotProcess(layout) if worth_it() else None
+    recorder = stream = None
+    if out is not None:  # without files to write, keep no recording
+        recorder = Recorder(record, output_interval=output_interval,
+                            allocate=None if helper is None else helper.allocate)
+        stream = CsvStream(recorder, out / "results.csv")  # written while the master steps
+        observers += [recorder, stream]
+    if "plant" in names:
+        observers.append(VehicleLost())
+    if not quiet and sys.stderr.isatty():
+        observers.append(Progress())
     try:
         result: RunResult = master.run(scenario.n_steps, scenario.events, observers)
         return _finish(path, out, plots, scenario, result, master, engine, method, summary,

@@ -176,6 +176,27 @@ def test_csv_stream_writes_the_bytes_of_write_csv(tmp_path, chunk, interval):
     assert whole.count(b"\n") == 1 + len(rec) and len(rec) == -(-49 // interval) + 1
 
 
+def test_csv_stream_halves_its_last_chunks(tmp_path, monkeypatch):
+    """The last 2 chunk_rows rows of the planned run go in halving chunks down to TAIL_ROWS:
+    the chunk left to write after the last step is at most TAIL_ROWS rows; the same bytes."""
+    from quadfdi.orchestrator.observers import CsvStream
+    from quadfdi.orchestrator.observers import recorder as recorder_module
+
+    sizes = []
+    real = recorder_module.write_table
+    monkeypatch.setattr(recorder_module, "write_table",
+                        lambda table, sink: sizes.append(table.num_rows) or real(table, sink))
+    monkeypatch.setattr(recorder_module, "TAIL_ROWS", 10)
+    info = RunInfo(("a",), (("x",),), (("Real",),), 0.001, 0.0, 3000)
+    rec = Recorder()
+    stream = CsvStream(rec, tmp_path / "stream.csv", chunk_rows=1000)
+    _fed([rec, stream], info, [[[0.5 * k]] for k in range(3001)])
+    stream.close()
+    assert sizes == [1000, 1000, 500, 250, 125, 63, 31, 16, 10, 6]
+    assert (tmp_path / "stream.csv").read_bytes() == \
+        write_csv(rec, tmp_path / "whole.csv").read_bytes()
+
+
 def test_csv_stream_needs_its_recorder_first(tmp_path):
     from quadfdi.orchestrator.observers import CsvStream
 

@@ -70,9 +70,14 @@ def _the_helper_draws(scenario, drawn_here, out, capsys) -> None:
     assert _children() <= before
 
 
-def test_the_helper_draws_the_same_bytes(scenario, drawn_here, tmp_path, capsys):
+def test_the_helper_draws_the_same_bytes(scenario, drawn_here, tmp_path, capsys, monkeypatch):
     assert pp.worth_it(), "this machine has two cores and fork: the helper is used"
+    sent = []
+    real = pp.PlotProcess._send
+    monkeypatch.setattr(pp.PlotProcess, "_send",
+                        lambda self, m: sent.append(type(m[1]).__name__) or real(self, m))
     _the_helper_draws(scenario, drawn_here, tmp_path, capsys)
+    assert sent == ["dict", "SharedColumns"]  # the layout, then where the recording is
 
 
 @pytest.mark.parametrize("broken", ["cannot start", "dies at the layout", "dies", "raises",
@@ -141,3 +146,54 @@ def test_a_failed_run_closes_its_helper(scenario, tmp_path, monkeypatch):
     with pytest.raises(RuntimeError, match="the master broke"):
         run_scenario(scenario, engine="inprocess", out=tmp_path, quiet=True)
     assert _children() <= before
+
+
+def test_the_helper_reads_the_recording_where_the_run_wrote_it(monkeypatch):
+    """A recorder on the memory of a PlotProcess is sent as where its columns lie (a few
+    hundred bytes instead of the values) and read back as the same values and times; a
+    recorder on its own memory, or one whose column shares a block with a String, is sent as
+    the values."""
+    import pickle
+
+    import numpy as np
+
+    from quadfdi.orchestrator.master import RunInfo, RunResult
+    from quadfdi.orchestrator.observers import Recorder
+
+    info = RunInfo(("a", "b"), (("x", "on"), ("y", "s")), (("Real", "Boolean"),
+                                                           ("Real", "String")),
+                   0.001, 2.0, 999)
+    shared = pp._SharedMemory()
+    try:
+        rec = Recorder(allocate=shared.allocate)
+        rec.start(info)
+        for k in range(1000):
+            rec.observe(k, 2.0 + k * 0.001, [[0.5 * k, k % 3 == 0], [-k, f"s{k}"]])
+        rec.finish(RunResult("completed", 999, 0.1))
+        assert rec.buffer is shared.memory
+        assert pp.SharedColumns.possible(rec, ["a.x", "a.on"])
+        assert not pp.SharedColumns.possible(rec, ["a.x", "b.y"])  # b.y sits beside b.s
+        message = pickle.dumps(pp.SharedColumns(rec, shared.fd, ["a.x", "a.on"]))
+        assert len(message) < 1000
+        cols = pickle.loads(message)  # a mapping of its own, as in the helper
+        assert cols.times == rec.times
+        np.testing.assert_array_equal(cols.array("a.x"), rec.array("a.x"))
+        assert cols.column("a.on") == rec.column("a.on")
+        assert cols.array("b.y") is None
+        assert shared.allocate(64) is None  # one recording per memory
+    finally:
+        shared.close()
+
+    sent = []
+    real = pp.PlotProcess._send
+    monkeypatch.setattr(pp.PlotProcess, "_send",
+                        lambda self, m: sent.append(type(m[1]).__name__) or real(self, m))
+    helper = pp.PlotProcess()
+    try:
+        own = Recorder()
+        own.start(info)
+        own.observe(0, 2.0, [[0.0, True], [0.0, "s"]])
+        helper.submit("write_signal_plots", own, "unused")
+    finally:
+        helper.close()
+    assert sent == ["RecordedColumns"]

@@ -9,7 +9,7 @@ from ..errors import folder_errors
 from ..master import Observer, RunInfo, RunResult
 
 __all__ = ["Recorder", "CsvStream", "write_csv", "csv_header", "arrow_rows", "write_table",
-           "CHUNK_ROWS"]
+           "step_times", "CHUNK_ROWS", "TAIL_ROWS"]
 
 
 class Recorder(Observer):
@@ -22,14 +22,27 @@ class Recorder(Observer):
     float64 array of rows x outputs, which holds Real, Integer, Enumeration and Boolean values
     exactly (FMI integers are 32 bit); a block with a String output keeps its values as objects.
     A step copies the values in (no list is kept, so the garbage collector has nothing to walk).
+
+    ``allocate``: where the numeric storage lives, a function of a byte count that returns a
+    zeroed writable buffer of that size, or None for the process' own memory (the default).
+    The step numbers (int64) and every float64 block are laid out in it one after the other,
+    as :attr:`layout` describes: :class:`.plot_process.PlotProcess` gives a memory it shares
+    with its helper, which reads the recording there instead of being sent it.
     """
 
-    def __init__(self, variables: Sequence[str] | None = None, output_interval: int = 1):
+    def __init__(self, variables: Sequence[str] | None = None, output_interval: int = 1,
+                 allocate=None):
         if not isinstance(output_interval, int) or output_interval < 1:
             raise ValueError(f"output_interval = {output_interval!r} is not allowed: "
                              "an integer >= 1")
         self.variables = None if variables is None else list(variables)
         self.interval = output_interval
+        self.allocate = allocate
+        #: the buffer ``allocate`` returned at the last start (None: the process' own memory)
+        self.buffer = None
+        #: where the numeric storage lies in :attr:`buffer`: ``{"ks": offset, "rows": rows,
+        #: "blocks": [(offset, columns) or None for an object block, ...]}`` (bytes)
+        self.layout: dict | None = None
         self.names: list[str] = []
         self.types: list[str] = []
         self._n = 0
@@ -42,7 +55,6 @@ class Recorder(Observer):
 
         self.info = info
         rows = info.n_steps // self.interval + 2
-        self._ks = np.zeros(rows, dtype=np.int64)
         self._n = 0
         if self.variables is None:
             self._sel = None
@@ -61,12 +73,27 @@ class Recorder(Observer):
             self.types = [info.output_types[s][j] for s, j in sel]
             kinds = [self.types]
         # one block per slave (every output) or one for the selection; name -> (block, column)
+        numeric = [len(ts) for ts in kinds if "String" not in ts]
+        size = 8 * rows * (1 + sum(numeric))
+        buffer = self.allocate(size) if self.allocate is not None else None
+        self.buffer = buffer
+        if buffer is None:
+            buffer = np.zeros(size, dtype=np.uint8)
+        self._ks = np.ndarray((rows,), dtype=np.int64, buffer=buffer)
+        offset = 8 * rows
+        self.layout = {"ks": 0, "rows": rows, "blocks": []}
         self._blocks = []
         self._where: dict[str, tuple[int, int]] = {}
         col = 0
         for b, ts in enumerate(kinds):
-            dtype = object if "String" in ts else np.float64
-            self._blocks.append(np.zeros((rows, len(ts)), dtype=dtype))
+            if "String" in ts:
+                self._blocks.append(np.zeros((rows, len(ts)), dtype=object))
+                self.layout["blocks"].append(None)
+            else:
+                self._blocks.append(np.ndarray((rows, len(ts)), dtype=np.float64,
+                                               buffer=buffer, offset=offset))
+                self.layout["blocks"].append((offset, len(ts)))
+                offset += 8 * rows * len(ts)
             for j in range(len(ts)):
                 self._where[self.names[col + j]] = (b, j)
             col += len(ts)
@@ -120,9 +147,12 @@ class Recorder(Observer):
 
     def times_of(self, start: int, stop: int) -> list[float]:
         """The times of recorded rows ``start`` to ``stop`` (excluded), s."""
-        t0, dt = self.info.start_time, self.info.step_size
-        # k dt carries binary round-off (3.0220000000000002); 1e-9 s is far below any step
-        return [round(t0 + k * dt, 9) for k in self._ks[start:stop].tolist()]
+        return step_times(self._ks[start:stop], self.info.start_time, self.info.step_size)
+
+    def where(self, name: str) -> tuple[int, int] | None:
+        """``(block, column)`` of ``slave.output`` in the storage (see :attr:`layout`), or None
+        if it was not recorded."""
+        return self._where.get(name)
 
     def array(self, name: str):
         """The recorded values of ``slave.output`` as a numpy array (a view: do not change it;
@@ -153,6 +183,12 @@ class Recorder(Observer):
         cols = [_typed(c, kind) for c, kind in zip(self.columns(), self.types)]
         for r, t in enumerate(self.times):
             yield [t, *(c[r] for c in cols)]
+
+
+def step_times(ks, start_time: float, step_size: float) -> list[float]:
+    """The times of step numbers ``ks``, s: ``start_time + k step_size`` rounded to 1e-9 s."""
+    # k dt carries binary round-off (3.0220000000000002); 1e-9 s is far below any step
+    return [round(start_time + k * step_size, 9) for k in ks.tolist()]
 
 
 def _typed(a, kind: str) -> list:
@@ -222,6 +258,8 @@ def write_table(table, sink) -> None:
 
 #: recorded rows per chunk of :class:`CsvStream` (2 s of a flight at 1 ms)
 CHUNK_ROWS = 2000
+#: the smallest chunk of :class:`CsvStream`'s last ones
+TAIL_ROWS = 100
 
 
 class CsvStream(Observer):
@@ -233,7 +271,10 @@ class CsvStream(Observer):
     a writer thread, which formats and appends them outside the interpreter lock
     (:func:`write_table`, 70-80 ms), so on a second core the file is written while the master
     steps; ``finish`` hands over the rest and :meth:`close` waits for the thread and closes the
-    file. (Converting in the writer thread too made the master wait for the lock at every
+    file. The last ``2 chunk_rows`` rows the run is planned for go in halving chunks (1000,
+    500, ... rows, at least :data:`TAIL_ROWS`): what the writer has left after the last step is
+    a chunk of at most ``TAIL_ROWS``, not one of up to ``chunk_rows`` (the 30-75 ms a run then
+    waited for). (Converting in the writer thread too made the master wait for the lock at every
     column: 2-3 % of a run's stepping.) The file is the bytes :func:`write_csv` writes after
     the run. A filesystem error (the folder cannot be written, the disk is full) is an
     :class:`OutputFolderError`, raised by ``start`` if the file cannot be created and by
@@ -260,7 +301,15 @@ class CsvStream(Observer):
             self._sink = pa.OSFile(str(self.path), "wb")
             self._sink.write(csv_header(self.recorder))
         self._pool = ThreadPoolExecutor(1, thread_name_prefix="results.csv")
-        self._sent, self._next = 0, self.chunk_rows
+        self._planned = info.n_steps // self.recorder.interval + 1  # rows of a whole run
+        self._sent, self._next = 0, self._boundary(0)
+
+    def _boundary(self, n: int) -> int:
+        """The row count at which the chunk after row ``n`` goes to the writer."""
+        left = self._planned - n
+        if left > 2 * self.chunk_rows:
+            return n + self.chunk_rows
+        return n + max(min(TAIL_ROWS, self.chunk_rows), left // 2)
 
     def observe(self, k: int, t: float, outputs: Sequence[list]) -> None:
         if self.recorder._n >= self._next:
@@ -272,7 +321,7 @@ class CsvStream(Observer):
         if n > self._sent and self._pool is not None:
             table = arrow_rows(self.recorder, self._sent, n)
             self._jobs.append(self._pool.submit(write_table, table, self._sink))
-        self._sent, self._next = n, n + self.chunk_rows
+        self._sent, self._next = n, self._boundary(n)
 
     def finish(self, result: RunResult) -> None:
         self._send()  # the recorder has stored its last row (it finishes first)
