@@ -5,10 +5,11 @@ run goes, and (``--baseline REF``) the same against another commit.
     .venv/bin/python benchmarks/cosim_speed.py [SCENARIO] [--fmu-dir DIR] [--end S]
         [--profile-seconds S] [--baseline REF] [--repeat N] [--step-size NAME=S ...]
 
-``--end`` cuts or extends the scenario (default: its own end). The whole run is what ``quadfdi
-run SCENARIO --out DIR`` does after its imports: the FMUs' staleness check (cosim), stepping,
-results.csv, summary, plots (where a helper process draws them, "plots" is what the run waits
-for it after writing results.csv); its ratio to the stepping alone is printed per engine. With
+``--end`` cuts or extends the scenario (default: its own end). The whole run is ``quadfdi run
+SCENARIO --out DIR`` (what the executable calls) after its imports: the FMUs' staleness check
+(cosim), stepping, results.csv, summary, plots (where a helper process draws them, "plots" is
+what the run waits for it after writing results.csv); its ratio to the stepping alone is
+printed per engine, and "process" is the child process from its start to its exit. With
 ``--baseline REF`` (a commit, e.g. ``main``) that commit's tree is exported (``git archive``),
 its FMUs built by its own code, and both trees' whole runs alternate ``--repeat`` times (default
 2) in child processes: before / after per phase with ratios ("process" also counts the
@@ -47,6 +48,7 @@ import os
 import pstats
 import re
 import shutil
+import statistics
 import sys
 import tempfile
 import time
@@ -92,8 +94,13 @@ try:  # a tree whose plots are drawn by a helper process: "plots" is the wait fo
     timed(PP.PlotProcess, "result", "plots")
 except ImportError:
     pass
+import quadfdi.orchestrator.cli as C
+argv = ["run", {scenario!r}, "--engine", {engine!r}, "--out", {out!r}, "--quiet",
+        "--fmu-dir", {fmu!r}]
+sys.argv = ["quadfdi", *argv]
 t0 = time.perf_counter()
-r = R.run_scenario({scenario!r}, engine={engine!r}, out={out!r}, quiet=True, fmu_dir={fmu!r})
+code = C.console() if hasattr(C, "console") else C.main(argv)  # what the executable runs
+r = json.load(open({out!r} + "/summary.json"))
 acc.update(total=time.perf_counter() - t0, stepping=r["wall_time"], steps=r["steps"],
            status=r["status"])
 print(json.dumps(acc))
@@ -125,10 +132,11 @@ _PHASES = ("prepare", "stepping", "csv", "plots", "total", "process")
 
 
 def print_whole(rows: dict) -> None:
-    print(f"{'whole run, s':<22}" + "".join(f"{p:>10}" for p in _PHASES) + f"{'total/stepping':>16}")
+    print(f"{'whole run, s':<22}" + "".join(f"{p:>10}" for p in _PHASES)
+          + f"{'total/stepping':>16}{'process/stepping':>18}")
     for name, r in rows.items():
         print(f"{name:<22}" + "".join(f"{r[p]:10.2f}" for p in _PHASES)
-              + f"{r['total'] / r['stepping']:16.2f}")
+              + f"{r['total'] / r['stepping']:16.2f}{r['process'] / r['stepping']:18.2f}")
 
 
 def master_run(scenario: Path, engine: str, fmu_dir: Path, out: Path) -> dict:
@@ -330,6 +338,9 @@ def main(argv=None) -> int:
                     help="also compare whole runs against this commit (e.g. main)")
     ap.add_argument("--repeat", type=int, default=2, help="runs per tree with --baseline (2)")
     ap.add_argument("--skip-libcosim", action="store_true", help="no libcosim run")
+    ap.add_argument("--whole-only", action="store_true",
+                    help="only the whole runs (and --baseline's comparison): no engine table, "
+                    "no multi-rate copy, no profile")
     ap.add_argument("--engine-repeat", type=int, default=2, metavar="N",
                     help="alternating runs of each of our master's engines, fastest kept (2)")
     ap.add_argument("--step-size", action="append", default=[], metavar="NAME=S",
@@ -347,9 +358,10 @@ def main(argv=None) -> int:
         print(f"scenario: {scenario.name} ({sc.description}), {sc.n_steps} steps of "
               f"{sc.step_size * 1e3:g} ms = {sc.end:g} s; every output recorded at every step; "
               f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} before the runs")
-        per = engine_rows(scenario, sc, fmu_dir, system, work / "single", args.skip_libcosim,
-                          args.engine_repeat)
-        if args.step_size:
+        if not args.whole_only:
+            per = engine_rows(scenario, sc, fmu_dir, system, work / "single",
+                              args.skip_libcosim, args.engine_repeat)
+        if args.step_size and not args.whole_only:
             sizes = dict(args.step_size)
             mr_scenario = multirate_copy(scenario, sc, sizes, work)
             mr_system = assemble_system(fmu_dir, dest=work / "mr-lc",
@@ -363,7 +375,7 @@ def main(argv=None) -> int:
         whole = {f"{e} (this tree)": whole_run(None, scenario, e, fmu_dir, work / f"w-{e}")
                  for e in ("inprocess", "cosim")}
         print_whole(whole)
-        if args.profile_seconds > 0:
+        if args.profile_seconds > 0 and not args.whole_only:
             print(profile_cosim(scenario, args.profile_seconds, fmu_dir, work), end="")
         if args.baseline:
             compare(args.baseline, args.repeat, scenario, fmu_dir, work)
@@ -391,6 +403,10 @@ def compare(ref: str, repeat: int, scenario: Path, fmu_dir: Path, work: Path) ->
         print(f"{engine} after / before: " + ", ".join(
             f"{p} {best['after'][p] / best['before'][p]:.2f}" for p in _PHASES
             if best["before"][p] > 0))
+        for w, rs in runs.items():  # the target's measure, run by run
+            ratios = sorted(r["process"] / r["stepping"] for r in rs)
+            print(f"{engine} {w}: process / stepping per run, median "
+                  f"{statistics.median(ratios):.3f} ({ratios[0]:.3f}-{ratios[-1]:.3f})")
 
 
 def _describe(ref: str) -> str:
