@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import ctypes
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -123,46 +124,49 @@ def main(argv=None) -> int:
     ensure_fmus(folder)
     n = args.steps
     work = Path(tempfile.mkdtemp(prefix="quadfdi-ref-"))
-    print(f"us per {DT * 1e3:g} ms step (set inputs + step + get outputs), {n} steps each")
-    print(f"{'component':<11}{'in/out':>7}{'in-process':>11}{'FMU':>8}{'reference':>10}"
-          f"{'transfer':>9}{'FMU/in-proc':>12}")
-    largest = (0, 0)
-    for name in FMU_NAMES:
-        cls = component_class(name)
-        inputs = [v.start for v in cls.INPUTS]
-        if name == "plant":
-            inputs[0:4] = [cls.default_params().hover_thrust] * 4
-        if name in ("controller", "detector"):
-            inputs[5] = -2.0  # measured altitude at the hover point
-        if name == "controller":
-            inputs[14] = -2.0
-        size = (len(cls.INPUTS), len(cls.OUTPUTS))
-        largest = max(largest, size, key=sum)
-        fmu = FmuSlave(name, folder / f"{name}.fmu")
-        try:
-            t_fmu = drive(fmu, inputs, n)
-        finally:
-            fmu.terminate()
-        t_in = drive(InProcessSlave(name, cls), inputs, n)
-        ref = FmuSlave("ref", reference_fmu(*size, work))
-        try:
-            t_ref = drive(ref, [0.0] * size[0], n)
-        finally:
-            ref.terminate()
-        print(f"{name:<11}{f'{size[0]}/{size[1]}':>7}{t_in:11.1f}{t_fmu:8.1f}{t_ref:10.1f}"
-              f"{t_fmu - t_in:9.1f}{t_fmu / t_in:12.2f}")
-    for label, path, (n_in, n_out) in (
-            ("minimal reference FMU", reference_fmu(*largest, work), largest),
-            ("detector FMU (our adapter)", folder / "detector.fmu",
-             (16, 44))):
-        costs = call_costs(path, 20 * n)
-        g1, gn = costs[("get", 1)], costs[("get", n_out)]
-        s1, sn = costs[("set", 1)], costs[("set", n_in)]
-        print(f"{label}: fmi2GetReal {g1:.2f} us with 1 value, {gn:.2f} us with {n_out} = "
-              f"{g1 - (gn - g1) / (n_out - 1):.2f} us per call + "
-              f"{(gn - g1) / (n_out - 1) * 1e3:.0f} ns per value; fmi2SetReal {s1:.2f} us with "
-              f"1, {sn:.2f} us with {n_in} = {s1 - (sn - s1) / (n_in - 1):.2f} us per call + "
-              f"{(sn - s1) / (n_in - 1) * 1e3:.0f} ns per value")
+    try:
+        print(f"us per {DT * 1e3:g} ms step (set inputs + step + get outputs), {n} steps each")
+        print(f"{'component':<11}{'in/out':>7}{'in-process':>11}{'FMU':>8}{'reference':>10}"
+              f"{'transfer':>9}{'FMU/in-proc':>12}")
+        largest = (0, 0)
+        for name in FMU_NAMES:
+            cls = component_class(name)
+            inputs = [v.start for v in cls.INPUTS]
+            if name == "plant":
+                inputs[0:4] = [cls.default_params().hover_thrust] * 4
+            if name in ("controller", "detector"):
+                inputs[5] = -2.0  # measured altitude at the hover point
+            if name == "controller":
+                inputs[14] = -2.0
+            size = (len(cls.INPUTS), len(cls.OUTPUTS))
+            largest = max(largest, size, key=sum)
+            fmu = FmuSlave(name, folder / f"{name}.fmu")
+            try:
+                t_fmu = drive(fmu, inputs, n)
+            finally:
+                fmu.terminate()
+            t_in = drive(InProcessSlave(name, cls), inputs, n)
+            ref = FmuSlave("ref", reference_fmu(*size, work))
+            try:
+                t_ref = drive(ref, [0.0] * size[0], n)
+            finally:
+                ref.terminate()
+            print(f"{name:<11}{f'{size[0]}/{size[1]}':>7}{t_in:11.1f}{t_fmu:8.1f}{t_ref:10.1f}"
+                  f"{t_fmu - t_in:9.1f}{t_fmu / t_in:12.2f}")
+        for label, path, (n_in, n_out) in (
+                ("minimal reference FMU", reference_fmu(*largest, work), largest),
+                ("detector FMU (our adapter)", folder / "detector.fmu",
+                 (16, 44))):
+            costs = call_costs(path, 20 * n)
+            g1, gn = costs[("get", 1)], costs[("get", n_out)]
+            s1, sn = costs[("set", 1)], costs[("set", n_in)]
+            print(f"{label}: fmi2GetReal {g1:.2f} us with 1 value, {gn:.2f} us with {n_out} = "
+                  f"{g1 - (gn - g1) / (n_out - 1):.2f} us per call + "
+                  f"{(gn - g1) / (n_out - 1) * 1e3:.0f} ns per value; fmi2SetReal {s1:.2f} us with "
+                  f"1, {sn:.2f} us with {n_in} = {s1 - (sn - s1) / (n_in - 1):.2f} us per call + "
+                  f"{(sn - s1) / (n_in - 1) * 1e3:.0f} ns per value")
+    finally:  # the reference FMUs built for the measurement
+        shutil.rmtree(work, ignore_errors=True)
     return 0
 
 

@@ -3,7 +3,8 @@
 
 ``QUADFDI_FMU_DIR`` points at the session's FMU folder for the whole run (spawned workers
 inherit it), so anything that runs the cosim engine without naming a folder uses FMUs built from
-this work tree, never a stale ``build/fmus``.
+this work tree, never a stale ``build/fmus``; ``QUADFDI_FMU_CACHE`` at a folder of the session
+for the FMUs our master unpacks (:mod:`quadfdi.orchestrator.slaves.unpacked`), not the user's.
 """
 from __future__ import annotations
 
@@ -22,13 +23,16 @@ _SESSION_FMUS: Path | None = None
 def _session_fmu_folder(tmp_path_factory):
     global _SESSION_FMUS
     _SESSION_FMUS = tmp_path_factory.mktemp("fmus")
-    old = os.environ.get("QUADFDI_FMU_DIR")
-    os.environ["QUADFDI_FMU_DIR"] = str(_SESSION_FMUS)
+    values = {"QUADFDI_FMU_DIR": str(_SESSION_FMUS),
+              "QUADFDI_FMU_CACHE": str(tmp_path_factory.mktemp("unpacked"))}
+    old = {k: os.environ.get(k) for k in values}
+    os.environ.update(values)
     yield
-    if old is None:
-        os.environ.pop("QUADFDI_FMU_DIR", None)
-    else:
-        os.environ["QUADFDI_FMU_DIR"] = old
+    for k, v in old.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
 
 
 @pytest.fixture(scope="session")

@@ -40,13 +40,19 @@ def test_a_failing_component_stops_the_run_cleanly(scenario, tmp_path, engine, c
     assert len(rows) == 1 + 51
 
 
-def test_no_fmu_instance_is_left_behind(scenario):
+@pytest.mark.parametrize("cache", [True, False])
+def test_no_fmu_instance_is_left_behind(scenario, monkeypatch, cache):
+    """After a failed run every instance is freed; the FMUs unpacked for the run alone are
+    removed, those in the cache of unpacked FMUs stay for the next run."""
     from pathlib import Path
 
+    if not cache:
+        monkeypatch.setenv("QUADFDI_FMU_CACHE", "0")
     sc = load_scenario(scenario)
     master = build_master(sc, engine="cosim")
     folders = [Path(s._unzip) for s in master.slaves]
+    assert all(s._shared is cache for s in master.slaves)
     result = master.run(sc.n_steps, sc.events)
     assert result.status == "failed" and result.error.slave == "plant"
     assert all(s._fmu is None for s in master.slaves)
-    assert not any(f.exists() for f in folders)
+    assert all(f.exists() is cache for f in folders)

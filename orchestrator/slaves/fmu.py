@@ -23,13 +23,13 @@ from __future__ import annotations
 import ctypes
 import operator
 import shutil
-import tempfile
 from pathlib import Path
 from typing import Any, Sequence
 
 from ..errors import SlaveError, TerminationRequested
 from ..system.variables import VariableTable
 from .base import Slave
+from .unpacked import unpack
 
 __all__ = ["FmuSlave"]
 
@@ -47,7 +47,7 @@ class FmuSlave(Slave):
     value}``) are set after fmi2SetupExperiment, before initialization."""
 
     def __init__(self, name: str, path: str | Path, parameters: dict[str, Any] | None = None):
-        from fmpy import extract, read_model_description
+        from fmpy import read_model_description
         from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE,
                                fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
                                fmi2CallbackLoggerTYPE, fmi2Integer, fmi2Real, fmi2String,
@@ -56,7 +56,8 @@ class FmuSlave(Slave):
 
         self.name = name
         self.path = Path(path)
-        self._unzip = tempfile.mkdtemp(prefix=f"quadfdi-{name}-")
+        self._unzip = None
+        self._shared = False  # unpacked in the cache (kept) or for this instance (removed)
         self._fmu = None
         self.messages: list[str] = []
         self._params = dict(parameters or {})
@@ -93,7 +94,9 @@ class FmuSlave(Slave):
                           else _picker(self._out_perm))
         self._out_plain = all(b[0] in ("Real", "Integer") for b in self._out_batches)
         self._set_cache: dict[tuple, list] = {}
-        extract(str(self.path), unzipdir=self._unzip)
+        once = bool(getattr(md.coSimulation, "canBeInstantiatedOnlyOncePerProcess", False))
+        folder, self._shared = unpack(self.path, name, private=once)
+        self._unzip = str(folder)
 
         # messages of status error or fatal so far, in a C long: the master's compiled step
         # (orchestrator/_kernel.c) reads it before each fmi2DoStep, as do_step does
@@ -337,7 +340,8 @@ class FmuSlave(Slave):
         self._fmu.freeFMUstate(state)
 
     def terminate(self) -> None:
-        """Terminate and free the instance and its unpacked files; never raises."""
+        """Terminate and free the instance and its own unpacked files (not the cache's, see
+        :mod:`.unpacked`); never raises."""
         fmu, self._fmu = self._fmu, None
         if fmu is not None:
             try:
@@ -348,7 +352,8 @@ class FmuSlave(Slave):
                 fmu.freeLibrary()
             except Exception:
                 pass
-        shutil.rmtree(self._unzip, ignore_errors=True)
+        if self._unzip is not None and not self._shared:
+            shutil.rmtree(self._unzip, ignore_errors=True)
 
     def __del__(self):  # pragma: no cover - safety net; the master calls terminate()
         try:

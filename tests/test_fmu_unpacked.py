@@ -1,0 +1,153 @@
+"""FMUs unpacked once per content (:mod:`quadfdi.orchestrator.slaves.unpacked`): one folder per
+SHA-256 of the archive, shared by every instance and run, another for other bytes; whole or not
+at all (an emptied entry is unpacked again, a copy renamed in by another process first is used);
+the entries used last kept; an FMU that can be instantiated only once per process, or no cache,
+gets a folder of its own, removed with its instance. The runs on the cache give the same results
+as without it."""
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import time
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from quadfdi.orchestrator.slaves import unpacked as U
+from quadfdi.orchestrator.slaves.fmu import FmuSlave
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch) -> Path:
+    root = tmp_path / "cache"
+    monkeypatch.setenv(U.CACHE_ENV, str(root))
+    return root
+
+
+def _variant(fmu: Path, dest: Path, comment: bytes = b"", once: bool = False) -> Path:
+    """A copy of ``fmu`` with other bytes (a zip comment), or saying it can be instantiated
+    only once per process."""
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as out:
+        for info in src.infolist():
+            data = src.read(info)
+            if once and info.filename == "modelDescription.xml":
+                data = data.replace(b'canBeInstantiatedOnlyOncePerProcess="false"',
+                                    b'canBeInstantiatedOnlyOncePerProcess="true"')
+                assert b'canBeInstantiatedOnlyOncePerProcess="true"' in data
+            out.writestr(info, data)
+        out.comment = comment
+    return dest
+
+
+def test_one_folder_per_content_shared_by_every_instance(fmus, cache, tmp_path):
+    first, shared = U.unpack(fmus["wind"], "wind")
+    again, _ = U.unpack(fmus["wind"], "wind")
+    assert shared and first == again
+    assert first == cache / hashlib.sha256(fmus["wind"].read_bytes()).hexdigest()
+    assert (first / "modelDescription.xml").is_file()
+    other, _ = U.unpack(_variant(fmus["wind"], tmp_path / "wind.fmu", b"rebuilt"), "wind")
+    assert other != first and other.parent == cache
+    # two instances of the FMU on the one folder, which outlives them
+    a, b = FmuSlave("a", fmus["wind"]), FmuSlave("b", fmus["wind"])
+    assert a._unzip == b._unzip == str(first)
+    for s in (a, b):
+        s.setup(0.0, 1.0)
+        s.enter_initialization()
+        s.exit_initialization()
+        s.do_step(0.0, 1e-3)
+    every = list(range(len(a.output_names)))
+    assert a.get_outputs(every) == b.get_outputs(every)
+    a.terminate()
+    b.terminate()
+    assert (first / "modelDescription.xml").is_file()
+
+
+def test_an_emptied_entry_is_unpacked_again(fmus, cache):
+    folder, _ = U.unpack(fmus["trajectory"], "trajectory")
+    (folder / "modelDescription.xml").unlink()
+    again, _ = U.unpack(fmus["trajectory"], "trajectory")
+    assert again == folder and (folder / "modelDescription.xml").is_file()
+
+
+def test_a_copy_another_process_renamed_in_first_is_used(fmus, cache, monkeypatch):
+    import fmpy
+
+    entry = cache / hashlib.sha256(fmus["trajectory"].read_bytes()).hexdigest()
+    real = fmpy.extract
+
+    def racing(filename, unzipdir=None, include=None):  # the other process wins the rename
+        real(filename, unzipdir=str(entry))
+        (entry / "theirs").write_text("")
+        return real(filename, unzipdir=unzipdir)
+
+    monkeypatch.setattr(fmpy, "extract", racing)
+    folder, shared = U.unpack(fmus["trajectory"], "trajectory")
+    assert shared and folder == entry and (folder / "theirs").exists()
+    assert [p.name for p in cache.iterdir()] == [entry.name]  # our copy is gone
+
+
+def test_the_entries_used_last_are_kept(fmus, cache, tmp_path, monkeypatch):
+    monkeypatch.setattr(U, "KEEP", 2)
+    paths = [_variant(fmus["wind"], tmp_path / f"w{i}.fmu", str(i).encode()) for i in range(3)]
+    first, _ = U.unpack(paths[0], "wind")
+    second, _ = U.unpack(paths[1], "wind")
+    os.utime(first, (time.time() - 60, time.time() - 60))
+    os.utime(second, (time.time() - 120, time.time() - 120))  # used before the first
+    dead = cache / ".unpacking-dead"
+    young = cache / ".unpacking-young"
+    for p in (dead, young):
+        p.mkdir()
+    os.utime(dead, (time.time() - 2 * 3600, time.time() - 2 * 3600))
+    third, _ = U.unpack(paths[2], "wind")
+    assert sorted(p.name for p in cache.iterdir()) == sorted([first.name, third.name,
+                                                              young.name])
+
+
+@pytest.mark.parametrize("why", ["no cache", "once per process"])
+def test_an_instance_of_its_own_unpacks_its_own_copy(fmus, cache, tmp_path, monkeypatch, why):
+    path = fmus["wind"]
+    if why == "no cache":
+        monkeypatch.setenv(U.CACHE_ENV, "0")
+    else:
+        path = _variant(fmus["wind"], tmp_path / "wind.fmu", once=True)
+    s = FmuSlave("wind", path)
+    folder = Path(s._unzip)
+    assert not s._shared and folder.parent != cache and (folder / "modelDescription.xml").exists()
+    s.terminate()
+    assert not folder.exists()
+    assert not cache.exists() or not any(cache.iterdir())
+
+
+def test_a_cache_that_cannot_be_written_is_no_cache(fmus, tmp_path, monkeypatch):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    monkeypatch.setenv(U.CACHE_ENV, str(blocker / "cache"))  # under a file: cannot be created
+    assert U.cache_folder() is None
+    folder, shared = U.unpack(fmus["wind"], "wind")
+    assert not shared and (folder / "modelDescription.xml").exists()
+    shutil.rmtree(folder)
+
+
+def test_runs_on_the_cache_give_the_results_of_runs_without(fmus, cache, tmp_path, monkeypatch):
+    import json
+
+    from quadfdi.orchestrator.run import run_scenario
+    from quadfdi.orchestrator.scenario import DEFAULT_SYSTEM
+
+    data = json.loads((DEFAULT_SYSTEM / "scenarios" / "hover_rotor2_loss.json").read_text())
+    data.update(system=str(DEFAULT_SYSTEM), end=0.3)
+    for ev in data["events"]:
+        ev["time"] = min(ev["time"], 0.1)
+    scenario = tmp_path / "hover.json"
+    scenario.write_text(json.dumps(data))
+    fmu_dir = next(iter(fmus.values())).parent
+    files = []
+    for run, setting in enumerate([str(cache), str(cache), "0"]):  # unpacked, cached, own
+        monkeypatch.setenv(U.CACHE_ENV, setting)
+        out = tmp_path / f"run{run}"
+        run_scenario(scenario, engine="cosim", out=out, quiet=True, plots=False, fmu_dir=fmu_dir)
+        files.append((out / "results.csv").read_bytes())
+    assert files[0] == files[1] == files[2]
+    assert len(list(cache.iterdir())) == 6  # the six FMUs, unpacked once
