@@ -148,7 +148,7 @@ def test_a_failed_run_closes_its_helper(scenario, tmp_path, monkeypatch):
     assert _children() <= before
 
 
-def test_the_helper_reads_the_recording_where_the_run_wrote_it(monkeypatch):
+def test_the_helper_reads_the_recording_where_the_run_wrote_it(monkeypatch, tmp_path):
     """A recorder on the memory of a PlotProcess is sent as where its columns lie (a few
     hundred bytes instead of the values) and read back as the same values and times; a
     recorder on its own memory, or one whose column shares a block with a String, is sent as
@@ -193,7 +193,7 @@ def test_the_helper_reads_the_recording_where_the_run_wrote_it(monkeypatch):
         own = Recorder()
         own.start(info)
         own.observe(0, 2.0, [[0.0, True], [0.0, "s"]])
-        helper.submit("write_signal_plots", own, "unused")
+        helper.submit("write_signal_plots", own, tmp_path)
     finally:
         helper.close()
     assert sent == ["RecordedColumns"]
