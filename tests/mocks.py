@@ -120,6 +120,20 @@ def write_scenario(folder: Path, name: str = "scenario.json", **fields) -> Path:
     return path
 
 
+def short_hover_loss(folder: Path, end: float, onset: float) -> Path:
+    """The shipped hover scenario with rotor 2 lost (``hover_rotor2_loss.json``), cut to ``end``
+    s with its events at ``onset`` s at the latest, as ``hover.json`` in ``folder``."""
+    from quadfdi.orchestrator.scenario import DEFAULT_SYSTEM
+
+    data = json.loads((DEFAULT_SYSTEM / "scenarios" / "hover_rotor2_loss.json").read_text())
+    data.update(system=str(DEFAULT_SYSTEM), end=end)
+    for ev in data["events"]:
+        ev["time"] = min(ev["time"], onset)
+    path = Path(folder) / "hover.json"
+    path.write_text(json.dumps(data), encoding="utf-8")
+    return path
+
+
 def stub_class(element) -> type:
     """A do-nothing component whose variables are an SSD element's connectors."""
     def var(c):

@@ -131,17 +131,10 @@ def test_a_cache_that_cannot_be_written_is_no_cache(fmus, tmp_path, monkeypatch)
 
 
 def test_runs_on_the_cache_give_the_results_of_runs_without(fmus, cache, tmp_path, monkeypatch):
-    import json
-
+    from mocks import short_hover_loss
     from quadfdi.orchestrator.run import run_scenario
-    from quadfdi.orchestrator.scenario import DEFAULT_SYSTEM
 
-    data = json.loads((DEFAULT_SYSTEM / "scenarios" / "hover_rotor2_loss.json").read_text())
-    data.update(system=str(DEFAULT_SYSTEM), end=0.3)
-    for ev in data["events"]:
-        ev["time"] = min(ev["time"], 0.1)
-    scenario = tmp_path / "hover.json"
-    scenario.write_text(json.dumps(data))
+    scenario = short_hover_loss(tmp_path, end=0.3, onset=0.1)
     fmu_dir = next(iter(fmus.values())).parent
     files = []
     for run, setting in enumerate([str(cache), str(cache), "0"]):  # unpacked, cached, own

@@ -5,7 +5,6 @@ them itself and says so, never leaving one out nor a process behind; a layout th
 build leaves the figures to its job."""
 from __future__ import annotations
 
-import json
 import os
 import sys
 from pathlib import Path
@@ -13,22 +12,15 @@ from pathlib import Path
 import pytest
 
 import quadfdi.orchestrator.plot_process as pp
+from mocks import short_hover_loss
 from quadfdi.orchestrator.plots import FIGURES
 from quadfdi.orchestrator.run import run_scenario
-from quadfdi.orchestrator.scenario import DEFAULT_SYSTEM
 
 
 @pytest.fixture(scope="module")
 def scenario(tmp_path_factory) -> Path:
     """Rotor 2 lost at 0.5 s in hover, 1.5 s: every figure has something to show."""
-    folder = tmp_path_factory.mktemp("plots_process")
-    data = json.loads((DEFAULT_SYSTEM / "scenarios" / "hover_rotor2_loss.json").read_text())
-    data.update(system=str(DEFAULT_SYSTEM), end=1.5)
-    for ev in data["events"]:
-        ev["time"] = min(ev["time"], 0.5)
-    path = folder / "hover.json"
-    path.write_text(json.dumps(data))
-    return path
+    return short_hover_loss(tmp_path_factory.mktemp("plots_process"), end=1.5, onset=0.5)
 
 
 def _children() -> set[int]:
