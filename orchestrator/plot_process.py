@@ -356,9 +356,9 @@ def _layout(plots, arguments: dict | None, only):
 class _Half:
     """The second half of :data:`HALVES`, drawn by a forked copy of the helper, forked before
     either builds its figures: each builds and warms its own while the run steps, and the job
-    finds both ready (forking at the job cost the copy's first writes to the parent's pages
-    after the run). The copy gets the job through a pipe and answers the files it wrote, or
-    the error, through another; it ends when the helper closes the job pipe."""
+    finds both ready, with no fork left for after the run. The copy gets the job through a
+    pipe and answers the files it wrote, or the error, through another; it ends when the
+    helper closes the job pipe."""
 
     def __init__(self, plots, arguments: dict | None):
         job_read, self._job = os.pipe()
