@@ -13,7 +13,6 @@ from __future__ import annotations
 from pathlib import Path
 
 from ...components import component_names
-from ...fmus.build import default_fmu_dir
 from ..errors import InputFileError
 
 __all__ = ["locate_fmu", "project_fmus", "fmu_slave", "fmu_slaves"]
@@ -27,6 +26,14 @@ def _next_to_ssd(system, element) -> Path | None:
     root = Path(getattr(system, "root", None) or Path(system.file).parent)
     rel = relative_source(element.source)
     return root / rel if rel is not None else None
+
+
+def default_fmu_dir() -> Path:
+    """The folder of the project's FMUs (:func:`..fmus.build.default_fmu_dir`); the FMU build's
+    module is imported here, where an FMU is looked for, not by an in-process run (17 ms)."""
+    from ...fmus.build import default_fmu_dir as folder
+
+    return folder()
 
 
 def _is_here(system, element) -> bool:
