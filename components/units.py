@@ -6,6 +6,7 @@ metadata is written in and gives them.
 """
 from __future__ import annotations
 
+import functools
 import re
 
 from .errors import QuadfdiError
@@ -36,13 +37,21 @@ def base_units(unit: str) -> dict[str, int]:
     one ``/`` followed by a single factor; a factor is a symbol, ``1`` or a parenthesized unit,
     optionally followed by an integer exponent.
     """
+    return dict(_parsed(unit))
+
+
+@functools.lru_cache(maxsize=512)
+def _parsed(unit: str) -> tuple[tuple[str, int], ...]:
+    """:func:`base_units` as items, read once per unit string (the detector's gain units read
+    the same dozen strings 1296 times at its import)."""
     tokens = _tokens(unit)
     pos, dims = _expression(unit, tokens, 0)
     if pos != len(tokens):
         raise UnitError(f"unit {unit!r}: unexpected {tokens[pos]!r}")
-    return {k: v for k, v in dims.items() if v}
+    return tuple((k, v) for k, v in dims.items() if v)
 
 
+@functools.lru_cache(maxsize=512)
 def derived_unit(*factors: tuple[str, int]) -> str:
     """The unit of a product of powers of units, written in base units: ``derived_unit(("m/s",
     1), ("s", -1), ("rad", -1))`` -> ``"m/(s2.rad)"``; ``"1"`` for a dimensionless result.

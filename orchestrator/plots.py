@@ -182,10 +182,12 @@ def _flight_layout():
     top.set_xlabel("y (east), m")
     top.set_ylabel("x (north), m")
     top.set_aspect("equal", adjustable="datalim")
-    top.set_title("top view", fontsize=9)
+    # y = 1: where matplotlib would place them (nothing is drawn above the panels), without its
+    # measuring the panels' decorations at every drawing (a sixth of drawing this figure)
+    top.set_title("top view", fontsize=9, y=1.0)
     alt.set_xlabel("time, s")
     alt.set_ylabel("altitude -z, m")
-    alt.set_title("altitude", fontsize=9)
+    alt.set_title("altitude", fontsize=9, y=1.0)
     return fig, [top, alt], [alt]
 
 
