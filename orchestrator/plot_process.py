@@ -12,11 +12,16 @@ figures without their data (:class:`.plots.Layout`) and draws them once, then wa
 
 The run's :class:`.observers.Recorder` keeps its numbers in memory the helper shares
 (:meth:`PlotProcess.allocate`: a ``memfd``, or an unlinked temporary file, inherited by the
-helper as a file descriptor). After the run :meth:`PlotProcess.submit` sends where the columns
-lie (:class:`SharedColumns`, a few hundred bytes; the values themselves, pickled, for a
-recording elsewhere), the caller writes results.csv's last rows meanwhile, and the two processes
-map the memory, add the data and draw their figures at once; the helper exits as soon as it has
-answered. The figures are drawn by the same code with the same matplotlib as in the caller, so
+helper as a file descriptor). Once :data:`EARLY_AT` of the run's steps are recorded, the
+observer :class:`EarlyDrawing` asks the helper (:meth:`PlotProcess.early`) to draw, from the
+rows so far, the part of every figure under the data (:mod:`.plots_early`: panels, shading,
+axes, ticks and labels); each of the two processes draws its figures' part and builds the
+figures the job will draw on, unless the run is nearly over by then (:data:`TOO_LATE`). After
+the run :meth:`PlotProcess.submit` sends where the columns lie (:class:`SharedColumns`, a few
+hundred bytes; the values themselves, pickled, for a recording elsewhere), the caller writes
+results.csv's last rows meanwhile, and the two processes map the memory, add the data and draw
+their figures at once, from their early images where those still fit (the same pixels either
+way); the helper exits as soon as it has answered. The figures are drawn by the same code with the same matplotlib as in the caller, so
 the files are the same bytes (tests/test_plots_process.py). Whatever goes wrong in the helper
 (it could not start, died, or raised), :meth:`PlotProcess.result` returns None and the caller
 draws in its own process: the plots never go missing because of it; a layout it could not build
@@ -100,7 +105,7 @@ class SharedColumns:
         self.layout = recorder.layout
         self.where = {n: recorder.where(n) for n in self.names}
         self.start_time, self.step_size = recorder.info.start_time, recorder.info.step_size
-        self._blocks = self._times = None
+        self._blocks = self._times = self._ks = None
 
     @staticmethod
     def possible(recorder, names) -> bool:
@@ -109,10 +114,11 @@ class SharedColumns:
         return all(blocks[w[0]] is not None for w in map(recorder.where, names) if w is not None)
 
     def __getstate__(self):
-        return {k: v for k, v in self.__dict__.items() if k not in ("_blocks", "_times")}
+        return {k: v for k, v in self.__dict__.items()
+                if k not in ("_blocks", "_times", "_ks")}
 
     def __setstate__(self, state):
-        self.__dict__.update(state, _blocks=None, _times=None)
+        self.__dict__.update(state, _blocks=None, _times=None, _ks=None)
 
     def attach(self) -> None:
         """Map the shared memory (read only) and read the time axis from it."""
@@ -125,8 +131,8 @@ class SharedColumns:
         self._blocks = [None if b is None else
                         np.ndarray((rows, b[1]), dtype=np.float64, buffer=memory, offset=b[0])
                         for b in self.layout["blocks"]]
-        ks = np.ndarray((rows,), dtype=np.int64, buffer=memory, offset=self.layout["ks"])
-        self._times = step_times(ks[:self.rows], self.start_time, self.step_size)
+        self._ks = np.ndarray((rows,), dtype=np.int64, buffer=memory, offset=self.layout["ks"])
+        self._times = step_times(self._ks[:self.rows], self.start_time, self.step_size)
 
     @property
     def times(self) -> list[float]:
@@ -134,6 +140,14 @@ class SharedColumns:
         if self._blocks is None:
             self.attach()
         return self._times
+
+    def nearly_over(self) -> bool:
+        """The run has recorded :data:`TOO_LATE` of its planned rows by now (the recorder
+        writes the step numbers, zero until a row is stored): too late to draw early."""
+        if self._blocks is None:
+            self.attach()
+        rows = self.layout["rows"] - 1  # the planned rows and the last, end-of-run one
+        return bool(self._ks[min(rows, int(TOO_LATE * rows))] > 0)
 
     def array(self, name: str):
         """The column's recorded values (a read-only view of the shared memory), or None if it
@@ -144,6 +158,42 @@ class SharedColumns:
         return None if where is None else self._blocks[where[0]][:self.rows, where[1]]
 
     column = RecordedColumns.column
+
+
+class EarlyDrawing:
+    """An observer placed after the recorder: once :data:`EARLY_AT` of the planned steps are
+    recorded, it asks the helper to draw the figures' part under the data
+    (:meth:`PlotProcess.early`, with ``kwargs()``: the job's arguments as planned)."""
+
+    def __init__(self, helper: "PlotProcess", recorder, columns: list[str], kwargs):
+        """``kwargs(stop_time)``: the job's arguments for a run that stops at ``stop_time``."""
+        self.helper, self.recorder, self.columns, self.kwargs = helper, recorder, columns, kwargs
+        self._at = -1
+
+    def start(self, info) -> None:
+        import numpy as np
+
+        from .observers.recorder import step_times
+
+        self._at = int(EARLY_AT * info.n_steps)
+        # the last recorded time, and the stop time of a completed run (the master's)
+        self._end = step_times(np.array([info.n_steps]), info.start_time, info.step_size)[0]
+        self._stop = (round(info.start_time * 1e9)
+                      + info.n_steps * round(info.step_size * 1e9)) / 1e9
+
+    def observe(self, k: int, t: float, outputs) -> None:
+        if k == self._at and self._at > 0:
+            self.helper.early(self.recorder, self._end, self.columns, **self.kwargs(self._stop))
+        return None
+
+    def finish(self, result) -> None:
+        pass
+
+
+#: the share of a run's steps after which the helper draws the figures' part under the data
+EARLY_AT = 0.75
+#: the share of the rows recorded from which that drawing would come too late (the job is near)
+TOO_LATE = 0.95
 
 
 class _SharedMemory:
@@ -187,6 +237,8 @@ class PlotProcess:
         come, sent at once: the helper builds them (and draws them once, empty) while the run
         steps."""
         self._proc = None
+        #: after :meth:`result`: the figures the helper drew from their early images
+        self.drawn_early = 0
         # one thread per library pool: the helper forks (a BLAS pool would not survive it)
         env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1",
                    MKL_NUM_THREADS="1")
@@ -226,6 +278,17 @@ class PlotProcess:
             self.close()
             return False
 
+    def early(self, recorder, end: float, columns: list[str], **kwargs: Any) -> bool:
+        """Ask the helper to draw the part of ``plots.write_plots``' figures under the data from
+        the rows ``recorder`` holds now (:mod:`.plots_early`), the time axes to ``end`` s and
+        ``kwargs`` as the job's will be; only for a recording in the shared memory (False
+        otherwise, or if the helper is gone)."""
+        shared = self._shared
+        if shared is None or shared.memory is None or recorder.buffer is not shared.memory \
+                or not SharedColumns.possible(recorder, columns):
+            return False
+        return self._send(("early", SharedColumns(recorder, shared.fd, columns), end, kwargs))
+
     def submit(self, function: str, recorder, out: str | Path, *,
                columns: list[str] | None = None, **kwargs: Any) -> bool:
         """Send the job ``plots.<function>(recorder, out, **kwargs)`` with the recorded
@@ -261,7 +324,8 @@ class PlotProcess:
         try:
             proc.stdin = None  # closed by submit; communicate only reads
             answer, _ = proc.communicate(timeout=timeout)
-            status, payload = pickle.loads(answer)
+            status, payload, *more = pickle.loads(answer)
+            self.drawn_early = more[0] if more else 0
         except subprocess.TimeoutExpired:
             proc.kill()
             status, payload = "error", f"the plot process took more than {timeout:g} s"
@@ -313,24 +377,32 @@ def serve() -> None:
     arguments = message[1] if message[0] == "layout" else None
     half = _Half(plots, arguments) if hasattr(os, "fork") else None
     layout = _layout(plots, arguments, HALVES[0] if half is not None else None)
-    if arguments is not None:
-        try:
+    early = None
+    try:
+        if arguments is not None:
             message = pickle.load(stdin)
-        except EOFError:
-            os._exit(0)
+        if message[0] == "early":
+            if half is not None and not message[1].nearly_over():
+                half.send(message)
+                early, layout = _early(plots, message, arguments, layout, HALVES[0])
+            message = pickle.load(stdin)
+    except EOFError:
+        os._exit(0)
     try:
         function, rec, out, kwargs = message
         if function == "write_plots" and half is not None and half.send(message):
             if isinstance(rec, SharedColumns):
                 rec.attach()
-            mine = plots.write_plots(rec, out, only=HALVES[0], **dict(kwargs, layout=layout))
+            mine = plots.write_plots(rec, out, only=HALVES[0],
+                                     **dict(kwargs, layout=layout, early=early))
             order = {name: n for n, name in enumerate(plots.FIGURES)}
             drawn = sorted(mine + half.result(), key=lambda p: order.get(p.name, len(order)))
         else:
             if function == "write_plots" and half is None:
                 kwargs = dict(kwargs, layout=layout)
             drawn = getattr(plots, function)(rec, out, **kwargs)
-        answer = ("ok", [str(p) for p in drawn])
+        answer = ("ok", [str(p) for p in drawn],
+                  (early.drawn if early is not None else 0) + (half.drawn_early if half else 0))
     except BaseException as e:  # noqa: BLE001 - reported to the parent, which draws itself
         answer = ("error", "".join(traceback.format_exception_only(type(e), e)).strip())
     if half is not None:
@@ -338,6 +410,25 @@ def serve() -> None:
     sys.stdout.buffer.write(pickle.dumps(answer))
     sys.stdout.buffer.flush()
     os._exit(0)
+
+
+def _early(plots, message, arguments: dict | None, layout, only) -> tuple:
+    """The early images (:class:`.plots_early.EarlyImages`) of the figures ``only`` drawn on
+    ``layout`` from the recording so far in ``message``, and the figures the job draws from
+    them (built now, without the drawing a layout is warmed with: the early images hold what
+    it would have made); ``(None, layout)`` if that fails (the job then draws whole)."""
+    from .plots_early import EarlyImages
+
+    _, rec, end, kwargs = message
+    try:
+        if layout is None:
+            raise ValueError("no layout to draw on")
+        early = EarlyImages(end)
+        plots.write_plots(rec, None, only=only, layout=layout, early=early, **kwargs)
+        early.done()
+        return early, plots.Layout(**dict(arguments, only=only))
+    except Exception:  # noqa: BLE001
+        return None, layout
 
 
 def _layout(plots, arguments: dict | None, only):
@@ -363,6 +454,7 @@ class _Half:
     def __init__(self, plots, arguments: dict | None):
         job_read, self._job = os.pipe()
         self._answer, answer_write = os.pipe()
+        self.drawn_early = 0  # after result(): its figures drawn from their early images
         self.pid = os.fork()
         if self.pid == 0:  # the copy: stdin and stdout stay the helper's alone
             os.close(self._job)
@@ -396,7 +488,9 @@ class _Half:
         text = b"".join(chunks).decode()
         if not text or text.startswith("\0"):
             raise RuntimeError(f"second half of the plots: {text[1:] or 'its process died'}")
-        return [Path(p) for p in text.split("\n") if p]
+        lines = text.split("\n")
+        self.drawn_early = int(lines[0])  # of its figures, drawn from their early image
+        return [Path(p) for p in lines[1:] if p]
 
     def close(self) -> None:
         for fd in (self._job, self._answer):
@@ -410,14 +504,22 @@ def _second_half(plots, arguments: dict | None, job: int, answer: int) -> int:
     """The copy's life: its figures built and warmed, then the job's second half drawn;
     returns its exit code."""
     layout = _layout(plots, arguments, HALVES[1])
+    early = None
     try:
         with os.fdopen(job, "rb") as f:
-            function, rec, out, kwargs = pickle.load(f)
+            message = pickle.load(f)
+            if message[0] == "early":
+                if not message[1].nearly_over():
+                    early, layout = _early(plots, message, arguments, layout, HALVES[1])
+                message = pickle.load(f)
+            function, rec, out, kwargs = message
     except (EOFError, OSError, pickle.UnpicklingError):
         return 0  # no job for it
     try:
-        done = plots.write_plots(rec, out, only=HALVES[1], **dict(kwargs, layout=layout))
-        os.write(answer, "\n".join(str(p) for p in done).encode())
+        done = plots.write_plots(rec, out, only=HALVES[1],
+                                 **dict(kwargs, layout=layout, early=early))
+        drawn = early.drawn if early is not None else 0
+        os.write(answer, "\n".join([str(drawn), *(str(p) for p in done)]).encode())
         return 0
     except BaseException as e:  # noqa: BLE001
         os.write(answer, f"\0{type(e).__name__}: {e}".encode())

@@ -25,7 +25,10 @@ which the helper process of :mod:`.plot_process` builds and draws once while the
 that drawing makes the tick objects and the text metrics of the labels, which the drawing after
 the run reuses. After the run about 0.45 s of CPU remain: 0.05 s adding the data, 0.35 s of Agg
 drawing (the lines, 0.1 s of it for the residues' 15 envelopes, and the tick labels' glyphs)
-and 0.04 s of PNG.
+and 0.04 s of PNG; with the part under the data drawn early (:mod:`.plots_early`), about
+0.25 s. For that, the time axis is set from the recording's first and last time (5 % either
+side, as matplotlib's autoscaling puts it), and every autoscaled limit is rounded out
+(:func:`.plots_early.round_limits`).
 """
 from __future__ import annotations
 
@@ -105,7 +108,7 @@ def _changes(t: Sequence[float], v: Sequence):
     return np.asarray(t, dtype=float)[keep], vv[keep]
 
 
-def _write_png(fig, path: Path) -> None:
+def _write_png(fig, path: Path, drawn: bool = False) -> None:
     """Draw ``fig`` on its Agg canvas and write it as a PNG file: 8-bit RGB (RGBA if any pixel
     is not opaque), every row unfiltered, zlib's fastest level, with the dpi and the
     ``Software`` text matplotlib's ``savefig`` writes (PNG specification, ISO/IEC 15948).
@@ -113,14 +116,15 @@ def _write_png(fig, path: Path) -> None:
     The figure's pixels are savefig's; the file is written in 0.04 s of CPU for the five
     figures of a 30 s flight instead of Pillow's 0.08 s at the same zlib level (Pillow tries
     a row filter per row, and the alpha channel of an opaque figure is a quarter of the
-    bytes), and is 10-20 % smaller."""
+    bytes), and is 10-20 % smaller. ``drawn``: the canvas holds the figure already."""
     import struct
     import zlib
 
     import matplotlib
     import numpy as np
 
-    fig.canvas.draw()
+    if not drawn:
+        fig.canvas.draw()
     rgba = np.asarray(fig.canvas.buffer_rgba())
     opaque = bool((rgba[:, :, 3] == 255).all())
     pixels = rgba[:, :, :3] if opaque else rgba
@@ -276,7 +280,8 @@ def write_plots(rec: Recorder, out: str | Path, *,
                 gusts: Sequence[tuple[float, float]] = (), title: str = "",
                 plant: str = "plant", trajectory: str = "trajectory",
                 detector: str = "detector", altitude: dict | None = None,
-                only: Sequence[str] | None = None, layout: Layout | None = None) -> list[Path]:
+                only: Sequence[str] | None = None, layout: Layout | None = None,
+                early=None) -> list[Path]:
     """Write the plots into folder ``out``; returns the files written.
 
     ``only``: the names of :data:`FIGURES` to draw (default all).
@@ -287,6 +292,9 @@ def write_plots(rec: Recorder, out: str | Path, *,
     ``(t_start, t_end)`` (:func:`.observers.gust_intervals`).
     ``layout``: the figures built beforehand, with this ``title``, for at least ``only``
     (default: built here); the same bytes either way.
+    ``early``: a :class:`.plots_early.EarlyImages`; while it captures, the figures are drawn
+    into it from this (partial) recording and no file is written (``out`` may be None);
+    afterwards each figure is drawn from its early image where it still fits. The same bytes.
     """
     import numpy as np
 
@@ -294,10 +302,15 @@ def write_plots(rec: Recorder, out: str | Path, *,
     layout = Layout(title, want) if layout is None else layout
     if layout.title != title or not set(want) <= set(layout.figures):
         raise ValueError("write_plots: the layout was built for another title or other figures")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    from .plots_early import round_limits
+
+    capturing = early is not None and early.capturing
+    if not capturing:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
     t = np.asarray(rec.times, dtype=float)
     written: list[Path] = []
+    spans = (tuple(map(tuple, faults)), tuple(map(tuple, gusts)))  # shaded under the data
 
     def real(name: str):  # a Real column as float64 (the recorder's own array)
         a = rec.array(name)
@@ -310,8 +323,21 @@ def write_plots(rec: Recorder, out: str | Path, *,
         return fig, axes
 
     def save(fig, name: str) -> None:
+        timed = layout.figures[name][2]
+        if timed and len(t):
+            # the time axis: the recording's (or, drawn early, the one planned), 5 % either side
+            # as matplotlib's autoscaling puts it, set so that both give the same limits
+            end = early.end if capturing and early.end is not None else float(t[-1])
+            margin = 0.05 * (end - float(t[0]))
+            if margin > 0:
+                timed[0].set_xlim(float(t[0]) - margin, end + margin)
+        for ax in fig.axes:  # the top view in both directions, a time panel in y
+            round_limits(ax, "y" if ax in timed else "xy")
+        if capturing:
+            early.capture(fig, name, spans)
+            return
         path = out / name
-        _write_png(fig, path)
+        _write_png(fig, path, drawn=early is not None and early.draw(fig, name, spans))
         written.append(path)
 
     # flight path

@@ -172,6 +172,12 @@ def run_scenario(path: str | Path, engine: str = "inprocess", out: str | Path | 
                             allocate=None if helper is None else helper.allocate)
         stream = CsvStream(recorder, out / "results.csv")  # written while the master steps
         observers += [recorder, stream]
+    if helper is not None and recorder is not None:  # the figures' part under the data, early
+        from .plot_process import EarlyDrawing
+        from .plots import columns_used
+
+        observers.append(EarlyDrawing(helper, recorder, columns_used(),
+                                      lambda stop: _plot_job(scenario, path, waypoints, stop)))
     if "plant" in names:
         observers.append(VehicleLost())
     if not quiet and sys.stderr.isatty():
@@ -207,11 +213,8 @@ def _finish(path, out, plots, scenario, result, master, engine, method, summary,
         title = _title(scenario, path)
         job = {}
         if plots and quadrotor:
-            job = dict(waypoints=waypoints,
-                       faults=fault_intervals(scenario.events, result.stop_time),
-                       gusts=gust_intervals(scenario.params.get("wind"), scenario.events,
-                                            result.stop_time),
-                       title=title, altitude=report.get("altitude"))
+            job = dict(_plot_job(scenario, path, waypoints, result.stop_time),
+                       altitude=report.get("altitude"))
         sent = False
         if helper is not None and job:
             from .plots import columns_used
@@ -229,6 +232,14 @@ def _finish(path, out, plots, scenario, result, master, engine, method, summary,
         report["files"] = files
         write_summary(report, out / "summary.json")
     return report
+
+
+def _plot_job(scenario: Scenario, path, waypoints, stop_time: float) -> dict:
+    """The arguments of :func:`.plots.write_plots` for a run that stopped at ``stop_time``,
+    but the summary's altitude."""
+    return dict(waypoints=waypoints, faults=fault_intervals(scenario.events, stop_time),
+                gusts=gust_intervals(scenario.params.get("wind"), scenario.events, stop_time),
+                title=_title(scenario, path))
 
 
 def _title(scenario: Scenario, path) -> str:

@@ -135,3 +135,59 @@ def test_the_png_holds_the_pixels_savefig_writes(tmp_path, opaque):
     assert ours.info == theirs.info  # dpi and Software
     expected = np.asarray(theirs)
     np.testing.assert_array_equal(np.asarray(ours), expected[:, :, :3] if opaque else expected)
+
+
+class _Prefix:
+    """The first ``n`` rows of a recording, as the helper sees a run still stepping."""
+
+    def __init__(self, rec, n: int):
+        self.rec, self.n = rec, n
+        self.times, self.names, self.types = rec.times[:n], rec.names, rec.types
+
+    def array(self, name):
+        a = self.rec.array(name)
+        return None if a is None else a[:self.n]
+
+    def column(self, name):
+        return RecordedColumns.column(self, name)
+
+
+@pytest.mark.parametrize("share", [1.0, 0.5])
+def test_figures_drawn_from_their_early_images_are_the_same_bytes(recording, drawn_alone,
+                                                                  tmp_path, share):
+    """The part under the data drawn from a prefix of the recording, the rest after it: the
+    bytes of the figures drawn whole; all five drawn from their early image when the prefix
+    is the whole recording (a shorter one may leave some to be drawn whole)."""
+    from quadfdi.orchestrator.plots_early import EarlyImages
+
+    rec, kw = recording
+    early = EarlyImages(end=rec.times[-1])
+    warmed = P.Layout(kw["title"], span=(0.0, rec.times[-1]))
+    warmed.warm()
+    assert P.write_plots(_Prefix(rec, int(share * len(rec.times))), None, layout=warmed,
+                         early=early, **kw) == []
+    early.done()
+    written = P.write_plots(rec, tmp_path, layout=P.Layout(kw["title"]), early=early, **kw)
+    assert [p.name for p in written] == list(P.FIGURES)
+    for name in P.FIGURES:
+        assert (tmp_path / name).read_bytes() == drawn_alone[name], name
+    if share == 1.0:
+        assert early.drawn == len(P.FIGURES)
+
+
+def test_a_figure_whose_shading_changed_is_drawn_whole(recording, tmp_path):
+    """A run that stopped before the fault's planned end: the spans differ from the early
+    figures', so those with spans are drawn whole, the same bytes as without early images."""
+    from quadfdi.orchestrator.plots_early import EarlyImages
+
+    rec, kw = recording
+    early = EarlyImages(end=rec.times[-1])
+    P.write_plots(rec, None, early=early, **kw)
+    early.done()
+    stopped = dict(kw, faults=[(1.0, 2.5, 2, 1.0)])
+    P.write_plots(rec, tmp_path / "early", early=early, **stopped)
+    P.write_plots(rec, tmp_path / "whole", **stopped)
+    assert early.drawn == 0  # every figure shades the fault
+    for name in P.FIGURES:
+        assert (tmp_path / "early" / name).read_bytes() == \
+            (tmp_path / "whole" / name).read_bytes(), name

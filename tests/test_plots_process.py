@@ -69,7 +69,8 @@ def test_the_helper_draws_the_same_bytes(scenario, drawn_here, tmp_path, capsys,
     monkeypatch.setattr(pp.PlotProcess, "_send",
                         lambda self, m: sent.append(type(m[1]).__name__) or real(self, m))
     _the_helper_draws(scenario, drawn_here, tmp_path, capsys)
-    assert sent == ["dict", "SharedColumns"]  # the layout, then where the recording is
+    # the layout, where the recording is at 3/4 of the run (the early drawing), and at its end
+    assert sent == ["dict", "SharedColumns", "SharedColumns"]
 
 
 @pytest.mark.parametrize("broken", ["cannot start", "dies at the layout", "dies", "raises",
@@ -189,3 +190,34 @@ def test_the_helper_reads_the_recording_where_the_run_wrote_it(monkeypatch, tmp_
     finally:
         helper.close()
     assert sent == ["RecordedColumns"]
+
+
+def test_the_helper_draws_the_part_under_the_data_while_the_run_steps(scenario, drawn_here,
+                                                                        tmp_path, capsys,
+                                                                        monkeypatch):
+    """Given the time (the run held 3 s before asking, 2 s after), the helper draws the
+    figures' part under the data from the recording so far and the rest after the run: the
+    bytes drawn in the run's own process, at least the fault flags (fixed limits) drawn from
+    their early image."""
+    import time
+
+    asked, drawn = [], []
+    real_observe, real_result = pp.EarlyDrawing.observe, pp.PlotProcess.result
+
+    def observe(self, k, t, outputs):
+        if k == self._at:
+            time.sleep(3.0)  # the helper has imported matplotlib and built its figures
+            asked.append(k)
+            real_observe(self, k, t, outputs)
+            time.sleep(2.0)  # and draws them early before the run goes on
+        return None
+
+    def result(self, *a, **k):
+        files = real_result(self, *a, **k)
+        drawn.append(self.drawn_early)
+        return files
+
+    monkeypatch.setattr(pp.EarlyDrawing, "observe", observe)
+    monkeypatch.setattr(pp.PlotProcess, "result", result)
+    _the_helper_draws(scenario, drawn_here, tmp_path, capsys)
+    assert asked == [int(pp.EARLY_AT * 1500)] and drawn and drawn[0] >= 1
