@@ -144,3 +144,11 @@ def test_runs_on_the_cache_give_the_results_of_runs_without(fmus, cache, tmp_pat
         files.append((out / "results.csv").read_bytes())
     assert files[0] == files[1] == files[2]
     assert len(list(cache.iterdir())) == 6  # the six FMUs, unpacked once
+
+
+def test_the_default_cache_is_beside_the_installed_fmus_not_in_them(tmp_path, monkeypatch):
+    monkeypatch.delenv(U.CACHE_ENV, raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert U.cache_folder() == tmp_path / "quadfdi" / "unpacked"
+    monkeypatch.setenv(U.CACHE_ENV, "0")
+    assert U.cache_folder() is None

@@ -18,9 +18,10 @@ its own and a stale one is never used.
 * An FMU whose model description says ``canBeInstantiatedOnlyOncePerProcess`` gets a folder of
   its own per instance, removed after it, as before: a second copy of its binary is the only way
   a second instance can run in one process.
-* ``QUADFDI_FMU_CACHE``: the cache folder (default ``$XDG_CACHE_HOME/quadfdi/fmus``, else
-  ``~/.cache/quadfdi/fmus``); ``0`` or an empty value: no cache, every instance unpacks its own
-  copy. A cache folder that cannot be created or written means the same.
+* ``QUADFDI_FMU_CACHE``: the cache folder (default ``$XDG_CACHE_HOME/quadfdi/unpacked``, else
+  ``~/.cache/quadfdi/unpacked``; beside, not in, the installed package's FMU build folder
+  ``~/.cache/quadfdi/fmus``); ``0`` or an empty value: no cache, every instance unpacks its
+  own copy. A cache folder that cannot be created or written means the same.
 
 Instances of one FMU in one process then load one copy of its binary, which the standard allows
 unless the FMU says otherwise (the flag above).
@@ -54,7 +55,7 @@ def cache_folder() -> Path | None:
     else:
         base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"),
                                                                 ".cache")
-        root = Path(base) / "quadfdi" / "fmus"
+        root = Path(base) / "quadfdi" / "unpacked"
     try:
         root.mkdir(mode=0o700, parents=True, exist_ok=True)
     except OSError:
