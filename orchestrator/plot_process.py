@@ -416,19 +416,23 @@ def _early(plots, message, arguments: dict | None, layout, only) -> tuple:
     """The early images (:class:`.plots_early.EarlyImages`) of the figures ``only`` drawn on
     ``layout`` from the recording so far in ``message``, and the figures the job draws from
     them (built now, without the drawing a layout is warmed with: the early images hold what
-    it would have made); ``(None, layout)`` if that fails (the job then draws whole)."""
+    it would have made); without early images if that fails (the job then draws whole, on
+    new figures: ``layout``'s may hold some of the data now)."""
     from .plots_early import EarlyImages
 
     _, rec, end, kwargs = message
+    if layout is None:
+        return None, None
     try:
-        if layout is None:
-            raise ValueError("no layout to draw on")
         early = EarlyImages(end)
         plots.write_plots(rec, None, only=only, layout=layout, early=early, **kwargs)
         early.done()
+    except Exception:  # noqa: BLE001
+        early = None
+    try:
         return early, plots.Layout(**dict(arguments, only=only))
     except Exception:  # noqa: BLE001
-        return None, layout
+        return None, None
 
 
 def _layout(plots, arguments: dict | None, only):

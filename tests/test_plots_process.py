@@ -221,3 +221,23 @@ def test_the_helper_draws_the_part_under_the_data_while_the_run_steps(scenario, 
     monkeypatch.setattr(pp.PlotProcess, "result", result)
     _the_helper_draws(scenario, drawn_here, tmp_path, capsys)
     assert asked == [int(pp.EARLY_AT * 1500)] and drawn and drawn[0] >= 1
+
+
+def test_an_early_drawing_that_fails_leaves_the_job_new_figures():
+    """If drawing early fails half-way (here the recording cannot be read), the job gets no
+    early images and figures of its own, not the ones the failure left data on."""
+    from quadfdi.orchestrator import plots
+
+    class Broken:
+        times, names, types = [0.0, 0.001], ["plant.pos[1]"], ["Real"]
+
+        def array(self, name):
+            raise OSError("the shared memory is gone")
+
+        column = array
+
+    arguments = {"title": "t", "span": (0.0, 0.001)}
+    layout = plots.Layout(**dict(arguments, only=pp.HALVES[0]))
+    early, figures = pp._early(plots, ("early", Broken(), 0.001, {"title": "t"}), arguments,
+                               layout, pp.HALVES[0])
+    assert early is None and figures is not layout and set(figures.figures) == set(pp.HALVES[0])
