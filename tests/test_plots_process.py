@@ -156,7 +156,7 @@ def test_the_helper_reads_the_recording_where_the_run_wrote_it(monkeypatch, tmp_
     info = RunInfo(("a", "b"), (("x", "on"), ("y", "s")), (("Real", "Boolean"),
                                                            ("Real", "String")),
                    0.001, 2.0, 999)
-    shared = pp._SharedMemory()
+    shared = pp.SharedMemory()
     try:
         rec = Recorder(allocate=shared.allocate)
         rec.start(info)
