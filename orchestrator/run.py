@@ -167,22 +167,23 @@ def run_scenario(path: str | Path, engine: str = "inprocess", out: str | Path | 
                       span=(start, start + scenario.n_steps * scenario.step_size))
         helper = PlotProcess(layout) if worth_it() else None
     recorder = stream = None
-    if out is not None:  # without files to write, keep no recording
-        recorder = Recorder(record, output_interval=output_interval,
-                            allocate=None if helper is None else helper.allocate)
-        stream = CsvStream(recorder, out / "results.csv")  # written while the master steps
-        observers += [recorder, stream]
-    if helper is not None and recorder is not None:  # the figures' part under the data, early
-        from .plot_process import EarlyDrawing
-        from .plots import columns_used
+    try:  # from here on the helper is closed whatever happens
+        if out is not None:  # without files to write, keep no recording
+            recorder = Recorder(record, output_interval=output_interval,
+                                allocate=None if helper is None else helper.allocate)
+            stream = CsvStream(recorder, out / "results.csv")  # written while the master steps
+            observers += [recorder, stream]
+        if helper is not None:  # the figures' part under the data, drawn early
+            from .plot_process import EarlyDrawing
+            from .plots import columns_used
 
-        observers.append(EarlyDrawing(helper, recorder, columns_used(),
-                                      lambda stop: _plot_job(scenario, path, waypoints, stop)))
-    if "plant" in names:
-        observers.append(VehicleLost())
-    if not quiet and sys.stderr.isatty():
-        observers.append(Progress())
-    try:
+            observers.append(EarlyDrawing(helper, recorder, columns_used(),
+                                          lambda stop: _plot_job(scenario, path, waypoints,
+                                                                 stop)))
+        if "plant" in names:
+            observers.append(VehicleLost())
+        if not quiet and sys.stderr.isatty():
+            observers.append(Progress())
         result: RunResult = master.run(scenario.n_steps, scenario.events, observers)
         return _finish(path, out, plots, scenario, result, master, engine, method, summary,
                        signals, recorder, stream, quadrotor, waypoints, helper)

@@ -241,3 +241,12 @@ def test_an_early_drawing_that_fails_leaves_the_job_new_figures():
     early, figures = pp._early(plots, ("early", Broken(), 0.001, {"title": "t"}), arguments,
                                layout, pp.HALVES[0])
     assert early is None and figures is not layout and set(figures.figures) == set(pp.HALVES[0])
+
+
+def test_a_run_refused_before_it_steps_closes_its_helper(scenario, tmp_path):
+    """The helper starts before the recorder: a recorder that refuses its arguments (here the
+    output interval) leaves no process behind."""
+    before = _children()
+    with pytest.raises(ValueError, match="output_interval = 0"):
+        run_scenario(scenario, engine="inprocess", out=tmp_path, quiet=True, output_interval=0)
+    assert _children() <= before
