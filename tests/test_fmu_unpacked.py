@@ -117,7 +117,34 @@ def test_an_instance_of_its_own_unpacks_its_own_copy(fmus, cache, tmp_path, monk
     assert not s._shared and folder.parent != cache and (folder / "modelDescription.xml").exists()
     s.terminate()
     assert not folder.exists()
-    assert not cache.exists() or not any(cache.iterdir())
+    if why == "no cache":
+        assert not cache.exists() or not any(cache.iterdir())
+    else:  # its model description, read from the cache's copy, says it needs one of its own
+        assert [p.name for p in cache.iterdir()] == [U._sha256(path)]
+
+
+def test_a_cached_fmu_keeps_its_model_description_read(fmus, cache, monkeypatch):
+    """The second instance of an FMU in the cache reads no XML: fmpy's model description,
+    pickled beside the entry, is the one read the first time."""
+    import fmpy
+
+    first = FmuSlave("wind", fmus["wind"])
+    kept = list(Path(first._unzip).glob(".model-description-fmpy-*.pickle"))
+    assert len(kept) == 1
+    first.terminate()
+
+    def refuse(*a, **k):
+        raise AssertionError("read again")
+
+    monkeypatch.setattr(fmpy, "read_model_description", refuse)
+    again = FmuSlave("wind", fmus["wind"])
+    assert again.output_names == first.output_names and again.input_names == first.input_names
+    again.terminate()
+    kept[0].write_bytes(b"not a pickle")  # unreadable: read from the archive again
+    monkeypatch.undo()
+    third = FmuSlave("wind", fmus["wind"])
+    assert third.output_names == first.output_names
+    third.terminate()
 
 
 def test_a_cache_that_cannot_be_written_is_no_cache(fmus, tmp_path, monkeypatch):

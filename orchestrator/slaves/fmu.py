@@ -29,7 +29,7 @@ from typing import Any, Sequence
 from ..errors import SlaveError, TerminationRequested
 from ..system.variables import VariableTable
 from .base import Slave
-from .unpacked import unpack
+from .unpacked import model_description, unpack
 
 __all__ = ["FmuSlave"]
 
@@ -47,7 +47,6 @@ class FmuSlave(Slave):
     value}``) are set after fmi2SetupExperiment, before initialization."""
 
     def __init__(self, name: str, path: str | Path, parameters: dict[str, Any] | None = None):
-        from fmpy import read_model_description
         from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE,
                                fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
                                fmi2CallbackLoggerTYPE, fmi2Integer, fmi2Real, fmi2String,
@@ -61,7 +60,12 @@ class FmuSlave(Slave):
         self._fmu = None
         self.messages: list[str] = []
         self._params = dict(parameters or {})
-        md = read_model_description(str(self.path))
+        folder, self._shared = unpack(self.path, name)
+        self._unzip = str(folder)
+        md = model_description(self.path, folder, self._shared)
+        if self._shared and md.coSimulation.canBeInstantiatedOnlyOncePerProcess:
+            folder, self._shared = unpack(self.path, name, private=True)  # a copy of its own
+            self._unzip = str(folder)
         self.table = VariableTable.of_model_description(md, self.path)
         self._vars = self.table.variables
         ins = [v for v in self._vars.values() if v.causality == "input"]
@@ -94,9 +98,6 @@ class FmuSlave(Slave):
                           else _picker(self._out_perm))
         self._out_plain = all(b[0] in ("Real", "Integer") for b in self._out_batches)
         self._set_cache: dict[tuple, list] = {}
-        once = bool(getattr(md.coSimulation, "canBeInstantiatedOnlyOncePerProcess", False))
-        folder, self._shared = unpack(self.path, name, private=once)
-        self._unzip = str(folder)
 
         # messages of status error or fatal so far, in a C long: the master's compiled step
         # (orchestrator/_kernel.c) reads it before each fmi2DoStep, as do_step does

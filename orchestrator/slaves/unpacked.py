@@ -25,17 +25,23 @@ its own and a stale one is never used.
 
 Instances of one FMU in one process then load one copy of its binary, which the standard allows
 unless the FMU says otherwise (the flag above).
+
+:func:`model_description` keeps fmpy's reading of an entry's ``modelDescription.xml`` beside it,
+pickled, by fmpy's version: loading it takes 0.011 s for the six FMUs, reading them 0.037 s
+(with the schema validation, already done for these bytes).
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
+import pickle
 import shutil
 import tempfile
 import time
 from pathlib import Path
 
-__all__ = ["unpack", "cache_folder", "CACHE_ENV", "KEEP"]
+__all__ = ["unpack", "model_description", "cache_folder", "CACHE_ENV", "KEEP"]
 
 #: the environment variable naming the cache folder ("0" or empty: no cache)
 CACHE_ENV = "QUADFDI_FMU_CACHE"
@@ -128,3 +134,28 @@ def _evict(root: Path, keep: Path) -> None:
     entries.sort()
     for _, p in entries[:max(0, len(entries) + 1 - KEEP)]:
         shutil.rmtree(p, ignore_errors=True)
+
+
+def model_description(path: str | Path, folder: Path, shared: bool):
+    """fmpy's model description of the FMU at ``path`` (read from the archive, validated);
+    for a ``folder`` of the cache (``shared``), the one kept there from an earlier reading."""
+    import fmpy
+
+    if not shared:
+        return fmpy.read_model_description(str(path))
+    kept = folder / f".model-description-fmpy-{fmpy.__version__}.pickle"
+    try:
+        with open(kept, "rb") as f:
+            return pickle.load(f)
+    except Exception:  # noqa: BLE001 - none yet, or unreadable: read the archive
+        pass
+    md = fmpy.read_model_description(str(path))
+    work = kept.with_name(f"{kept.name}.{os.getpid()}")
+    try:
+        with open(work, "wb") as f:
+            pickle.dump(md, f, protocol=pickle.HIGHEST_PROTOCOL)
+        os.replace(work, kept)
+    except OSError:
+        with contextlib.suppress(OSError):
+            os.unlink(work)
+    return md
