@@ -12,8 +12,9 @@ figures without their data (:class:`.plots.Layout`) and draws them once, then wa
 
 The run's :class:`.observers.Recorder` keeps its numbers in memory the helper shares
 (:meth:`PlotProcess.allocate`: a ``memfd``, or an unlinked temporary file, inherited by the
-helper as a file descriptor). Once :data:`EARLY_AT` of the run's steps are recorded, the
-observer :class:`EarlyDrawing` asks the helper (:meth:`PlotProcess.early`) to draw, from the
+helper as a file descriptor). On a machine with a core to spare (:func:`early_worth_it`), once
+:data:`EARLY_AT` of the run's steps are recorded, the observer :class:`EarlyDrawing` asks the
+helper (:meth:`PlotProcess.early`) to draw, from the
 rows so far, the part of every figure under the data (:mod:`.plots_early`: panels, shading,
 axes, ticks and labels); each of the two processes draws its figures' part and builds the
 figures the job will draw on, unless the run is nearly over by then (:data:`TOO_LATE`). After
@@ -45,7 +46,7 @@ from typing import Any
 from .shared_recording import TOO_LATE, RecordedColumns, SharedColumns, SharedMemory
 
 __all__ = ["PlotProcess", "EarlyDrawing", "RecordedColumns", "SharedColumns", "HALVES",
-           "TIMEOUT", "EARLY_AT", "TOO_LATE", "worth_it"]
+           "TIMEOUT", "EARLY_AT", "TOO_LATE", "worth_it", "early_worth_it"]
 
 #: s to wait for the helper's answer after the job was sent (the figures of a 30 s flight take
 #: under a second: a helper this late is stuck, and the run draws the plots itself)
@@ -61,6 +62,17 @@ HALVES = (("flight_path.png", "fault_estimates.png", "thrust_yaw.png"),
 def worth_it() -> bool:
     """A second core to draw on, and a platform that forks (the halves)."""
     return (os.cpu_count() or 1) >= 2 and hasattr(os, "fork")
+
+
+def early_worth_it() -> bool:
+    """A third core for the early drawing (:class:`EarlyDrawing`): while the master steps on
+    one core, results.csv's writer and the helper's start take most of another. On the
+    project's 2-core machine the early drawing cut the plots' wait after a 30 s flight from
+    0.25 to 0.14 s, but slowed the stepping by as much (its CPU taken from the writer's core,
+    and so from the master's): the whole run's time was unchanged within the noise (paired
+    medians -0.08, -0.04 and +0.14 s over 5, 4 and 8 alternating rounds), so it is left off
+    there."""
+    return (os.cpu_count() or 1) >= 3
 
 
 class EarlyDrawing:

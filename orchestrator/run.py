@@ -173,13 +173,14 @@ def run_scenario(path: str | Path, engine: str = "inprocess", out: str | Path | 
                                 allocate=None if helper is None else helper.allocate)
             stream = CsvStream(recorder, out / "results.csv")  # written while the master steps
             observers += [recorder, stream]
-        if helper is not None:  # the figures' part under the data, drawn early
-            from .plot_process import EarlyDrawing
+        if helper is not None:
+            from .plot_process import EarlyDrawing, early_worth_it
             from .plots import columns_used
 
-            observers.append(EarlyDrawing(helper, recorder, columns_used(),
-                                          lambda stop: _plot_job(scenario, path, waypoints,
-                                                                 stop)))
+            if early_worth_it():  # the figures' part under the data, drawn early
+                observers.append(EarlyDrawing(helper, recorder, columns_used(),
+                                              lambda stop: _plot_job(scenario, path,
+                                                                     waypoints, stop)))
         if "plant" in names:
             observers.append(VehicleLost())
         if not quiet and sys.stderr.isatty():

@@ -62,15 +62,20 @@ def _the_helper_draws(scenario, drawn_here, out, capsys) -> None:
     assert _children() <= before
 
 
-def test_the_helper_draws_the_same_bytes(scenario, drawn_here, tmp_path, capsys, monkeypatch):
+@pytest.mark.parametrize("early", [False, True])
+def test_the_helper_draws_the_same_bytes(scenario, drawn_here, tmp_path, capsys, monkeypatch,
+                                         early):
+    """Without the early drawing (two cores) and with it (three or more): the bytes drawn in
+    the run's process, the recording sent as where it lies."""
     assert pp.worth_it(), "this machine has two cores and fork: the helper is used"
+    monkeypatch.setattr(pp, "early_worth_it", lambda: early)
     sent = []
     real = pp.PlotProcess._send
     monkeypatch.setattr(pp.PlotProcess, "_send",
                         lambda self, m: sent.append(type(m[1]).__name__) or real(self, m))
     _the_helper_draws(scenario, drawn_here, tmp_path, capsys)
     # the layout, where the recording is at 3/4 of the run (the early drawing), and at its end
-    assert sent == ["dict", "SharedColumns", "SharedColumns"]
+    assert sent == ["dict", *(["SharedColumns"] if early else []), "SharedColumns"]
 
 
 @pytest.mark.parametrize("broken", ["cannot start", "dies at the layout", "dies", "raises",
@@ -217,6 +222,7 @@ def test_the_helper_draws_the_part_under_the_data_while_the_run_steps(scenario, 
         drawn.append(self.drawn_early)
         return files
 
+    monkeypatch.setattr(pp, "early_worth_it", lambda: True)  # as with a third core
     monkeypatch.setattr(pp.EarlyDrawing, "observe", observe)
     monkeypatch.setattr(pp.PlotProcess, "result", result)
     _the_helper_draws(scenario, drawn_here, tmp_path, capsys)
@@ -250,3 +256,10 @@ def test_a_run_refused_before_it_steps_closes_its_helper(scenario, tmp_path):
     with pytest.raises(ValueError, match="output_interval = 0"):
         run_scenario(scenario, engine="inprocess", out=tmp_path, quiet=True, output_interval=0)
     assert _children() <= before
+
+
+def test_the_early_drawing_waits_for_a_third_core(monkeypatch):
+    monkeypatch.setattr(pp.os, "cpu_count", lambda: 2)
+    assert not pp.early_worth_it()
+    monkeypatch.setattr(pp.os, "cpu_count", lambda: 3)
+    assert pp.early_worth_it()
