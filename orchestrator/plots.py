@@ -25,10 +25,11 @@ which the helper process of :mod:`.plot_process` builds and draws once while the
 that drawing makes the tick objects and the text metrics of the labels, which the drawing after
 the run reuses. After the run about 0.45 s of CPU remain: 0.05 s adding the data, 0.35 s of Agg
 drawing (the lines, 0.1 s of it for the residues' 15 envelopes, and the tick labels' glyphs)
-and 0.04 s of PNG; with the part under the data drawn early (:mod:`.plots_early`), about
-0.25 s. For that, the time axis is set from the recording's first and last time (5 % either
-side, as matplotlib's autoscaling puts it), and every autoscaled limit is rounded out
-(:func:`.plots_early.round_limits`).
+and 0.04 s of PNG; with the part under the data drawn early (:mod:`.plots_early`, on a machine
+with a third core), about 0.25 s. For that, the time axis is set from the recording's first and
+last time (5 % either side, as matplotlib's autoscaling puts it), and every autoscaled limit is
+rounded out (:func:`.plots_early.round_limits`), on every machine: the same run gives the same
+figures anywhere.
 """
 from __future__ import annotations
 
