@@ -5,7 +5,8 @@ Agg draws an Axes' artists in the order of their ``zorder``: the panel, the shad
 spans (1), the axes with their ticks, tick labels and labels (1.5), then the lines (2), the
 spines (2.5), texts (3) and the legend (5). Everything under the lines depends on the recording
 only through the axes' limits. :class:`EarlyImages` draws it while the run still steps (the
-helper process of :mod:`.plot_process` is asked to, once most of the run is recorded): the
+helper process of :mod:`.plot_process` is asked to, once most of the run is recorded, on a
+machine with a core to spare for it, :func:`.plot_process.early_worth_it`): the
 figures built from the recording so far, every artist from the lines up left out, the canvas
 kept. After the run the figure built from the whole recording is drawn from that image and its
 own artists from the lines up, in their order, when its axes' limits, labels and shaded spans
