@@ -167,11 +167,19 @@ class PlotProcess:
         the rows ``recorder`` holds now (:mod:`.plots_early`), the time axes to ``end`` s and
         ``kwargs`` as the job's will be; only for a recording in the shared memory (False
         otherwise, or if the helper is gone)."""
+        shared = self._shared_columns(recorder, columns)
+        return shared is not None and self._send(("early", shared, end, kwargs))
+
+    def _shared_columns(self, recorder, columns: list[str] | None):
+        """``columns`` of ``recorder`` (default all) as where they lie in the memory shared with
+        the helper (:class:`SharedColumns`), or None: the recorder keeps its storage elsewhere,
+        or one of them shares a block with a String."""
         shared = self._shared
         if shared is None or shared.memory is None or recorder.buffer is not shared.memory \
-                or not SharedColumns.possible(recorder, columns):
-            return False
-        return self._send(("early", SharedColumns(recorder, shared.fd, columns), end, kwargs))
+                or not SharedColumns.possible(recorder, recorder.names if columns is None
+                                              else columns):
+            return None
+        return SharedColumns(recorder, shared.fd, columns)
 
     def submit(self, function: str, recorder, out: str | Path, *,
                columns: list[str] | None = None, **kwargs: Any) -> bool:
@@ -181,15 +189,8 @@ class PlotProcess:
         A recorder whose storage is the memory shared with the helper (``allocate=``
         :meth:`allocate`) is sent as where the columns lie (:class:`SharedColumns`), any other
         as the columns' values (:class:`RecordedColumns`)."""
-        shared = self._shared
-        if shared is not None and shared.memory is not None \
-                and recorder.buffer is shared.memory \
-                and SharedColumns.possible(recorder, recorder.names if columns is None
-                                           else columns):
-            columns = SharedColumns(recorder, shared.fd, columns)
-        else:
-            columns = RecordedColumns(recorder, columns)
-        if not self._send((function, columns, str(out), kwargs)):
+        sent = self._shared_columns(recorder, columns) or RecordedColumns(recorder, columns)
+        if not self._send((function, sent, str(out), kwargs)):
             return False
         try:
             self._proc.stdin.close()

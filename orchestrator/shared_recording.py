@@ -14,6 +14,13 @@ __all__ = ["RecordedColumns", "SharedColumns", "SharedMemory", "TOO_LATE"]
 TOO_LATE = 0.95
 
 
+def _selected(recorder, names) -> tuple[list[str], list[str]]:
+    """The names among ``names`` (default all) the recorder has, in its order, and their types."""
+    keep = set(recorder.names if names is None else names)
+    pairs = [(n, k) for n, k in zip(recorder.names, recorder.types) if n in keep]
+    return [n for n, _ in pairs], [k for _, k in pairs]
+
+
 class RecordedColumns:
     """What the plot functions read of a :class:`.observers.Recorder` (``times``, ``names``,
     ``types``, ``array``, ``column``) for the columns ``names`` (default all), from plain
@@ -21,10 +28,7 @@ class RecordedColumns:
 
     def __init__(self, recorder, names=None):
         self.times = recorder.times
-        keep = set(recorder.names if names is None else names)
-        pairs = [(n, k) for n, k in zip(recorder.names, recorder.types) if n in keep]
-        self.names = [n for n, _ in pairs]
-        self.types = [k for _, k in pairs]
+        self.names, self.types = _selected(recorder, names)
         self._arrays = {n: recorder.array(n) for n in self.names}
 
     def array(self, name: str):
@@ -48,11 +52,8 @@ class SharedColumns:
     helper maps the memory (:meth:`attach`) and reads the values the run wrote there."""
 
     def __init__(self, recorder, fd: int, names=None):
-        keep = set(recorder.names if names is None else names)
-        pairs = [(n, k) for n, k in zip(recorder.names, recorder.types) if n in keep]
         self.fd = fd
-        self.names = [n for n, _ in pairs]
-        self.types = [k for _, k in pairs]
+        self.names, self.types = _selected(recorder, names)
         self.rows = len(recorder)
         self.layout = recorder.layout
         self.where = {n: recorder.where(n) for n in self.names}
