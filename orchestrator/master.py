@@ -79,6 +79,12 @@ class RunInfo:
         except ValueError:
             return None
 
+    def step_time(self, k: int) -> float:
+        """The time of step ``k`` on the master's clock (libcosim's: whole nanoseconds,
+        ``(t0 + k step) ns / 1e9``), s; ``step_time(n_steps)`` is a completed run's stop time.
+        The master's loop writes the same expression inline (its hot path)."""
+        return (round(self.start_time * 1e9) + k * round(self.step_size * 1e9)) / 1e9
+
     def qualified_names(self) -> list[str]:
         """Every output as ``slave.output``, slave by slave, in output order."""
         return [f"{s}.{o}" for s, outs in zip(self.slave_names, self.output_names) for o in outs]

@@ -93,8 +93,7 @@ class EarlyDrawing:
         self._at = int(EARLY_AT * info.n_steps)
         # the last recorded time, and the stop time of a completed run (the master's)
         self._end = step_times(np.array([info.n_steps]), info.start_time, info.step_size)[0]
-        self._stop = (round(info.start_time * 1e9)
-                      + info.n_steps * round(info.step_size * 1e9)) / 1e9
+        self._stop = info.step_time(info.n_steps)
 
     def observe(self, k: int, t: float, outputs) -> None:
         if k == self._at and self._at > 0:

@@ -175,9 +175,10 @@ def run_scenario(path: str | Path, engine: str = "inprocess", out: str | Path | 
             observers += [recorder, stream]
         if helper is not None:
             from .plot_process import EarlyDrawing, early_worth_it
-            from .plots import columns_used
 
             if early_worth_it():  # the figures' part under the data, drawn early
+                from .plots import columns_used
+
                 observers.append(EarlyDrawing(helper, recorder, columns_used(),
                                               lambda stop: _plot_job(scenario, path,
                                                                      waypoints, stop)))

@@ -202,3 +202,19 @@ def test_cli_gauss_seidel_order(tmp_path, capsys):
                  "--quiet", "--out", str(tmp_path / "bad")]) == 2
     err = capsys.readouterr().err
     assert "every slave once" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("end, step", [(20.0, 0.001), (0.999, 0.003), (0.7, 0.0001)])
+def test_run_info_step_time_is_the_master_clock(tmp_path, end, step):
+    """RunInfo.step_time(k), which observers plan with, is the master's clock: the times the
+    components are stepped at, and a completed run's stop time."""
+    class Info(Observer):
+        def start(self, info):
+            self.info = info
+
+    seen = Info()
+    result, comps = _run(tmp_path, observers=[seen], end=end, stepSize=step)
+    info = seen.info
+    assert result.status == "completed"
+    assert result.stop_time == info.step_time(result.steps)
+    assert comps["counter"].times == [info.step_time(k) for k in range(result.steps)]
